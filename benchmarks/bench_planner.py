@@ -1,30 +1,74 @@
-"""Training speed: the full Table 1 as one batch, and the same work as a plain per-step loop.
+"""Training speed: the compiled kernel against the plain loop, one run and a batch, and Table 1.
 
-    python benchmarks/bench_planner.py [--runs 30] [--loop-runs 3] [--state cell]
+    python benchmarks/bench_planner.py [--runs 30] [--loop-runs 3] [--state cell] [--protocol paper] [--jobs 2]
 
-Prints the wall time of the full Table 1 (the paper's 2 worlds x 4 planners x --runs runs,
-trained as one batch) and its environment steps per second; then, on the first --loop-runs
-seeds of every planner and world, the batch trainer and the plain loop
-(``planner.train_loop.train_one``, one run and one step at a time) on the same runs, checking
-that they learn the same thing, and their ratio.
+Prints, in one run:
+  the kernel's compile time (a fresh process with an empty numba cache) and its load time from
+  the cache (a second fresh process), and what this process's first call cost;
+  single-run environment steps/s (one run at a time, each planner's first seed on each world)
+  of the kernel (``planner.train.train_run_with_q``) and of the plain loop
+  (``planner.train_loop.train_one``, the specification), per planner, and their ratio;
+  batch steps/s of both on the same runs (the first --loop-runs seeds of every planner and
+  world), checking that they learn bit for bit the same thing, and their ratio;
+  the wall time of the full Table 1 (the paper's 2 worlds x 4 planners x --runs runs) by the
+  kernel in one process and in --jobs worker processes, and the plain loop's estimated time.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
+import numba
 import numpy as np
 
-from planner.config import ALGORITHMS, PlannerConfig
+from planner import kernel
+from planner.config import ALGORITHMS
 from planner.model import build_model
-from planner.train import RunSpec, train_batch
+from planner.protocols import protocol_config
+from planner.train import RunSpec, kernel_tables, train_batch, train_run_with_q
 from planner.train_loop import train_one
 from worlds import resolve_world
 
 WORLDS = ("two_walls", "mixed_obstacles")
+ROOT = Path(__file__).resolve().parents[1]
+REPEATS = 3
+
+_FIRST_CALL = """
+import json, time
+from planner import kernel
+start = time.perf_counter()
+kernel.warm_up()
+seconds = time.perf_counter() - start
+stats = kernel.train_run.stats
+print(json.dumps({"seconds": seconds, "compiled": sum(stats.cache_misses.values()) > 0}))
+"""
+
+
+def _first_call_in_a_fresh_process(cache_dir: str) -> dict:
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run(
+        [sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _timed(function, *args, **kwargs):
+    start = time.perf_counter()
+    value = function(*args, **kwargs)
+    return value, time.perf_counter() - start
+
+
+def _rate(steps: float, seconds: float) -> str:
+    rate = steps / seconds
+    return f"{rate / 1e6:.2f} M steps/s" if rate >= 1e6 else f"{rate / 1e3:.1f} k steps/s"
 
 
 def main() -> None:
@@ -32,49 +76,88 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--loop-runs", type=int, default=3)
     parser.add_argument("--state", default="cell", choices=("cell", "cell_heading"))
+    parser.add_argument("--protocol", default="paper", help="training protocol (planner/protocols.py)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes for Table 1")
     args = parser.parse_args()
 
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or 'cpu'}; "
-        f"python {platform.python_version()}, numpy {np.__version__}"
+        f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}"
     )
-    config = PlannerConfig(state=args.state)
-    start = time.perf_counter()
-    models = {name: build_model(resolve_world(name), config) for name in WORLDS}
-    build_s = time.perf_counter() - start
-
-    def specs(n_runs):
-        return [RunSpec(models[w], a, s) for w in WORLDS for a in ALGORITHMS for s in range(n_runs)]
-
-    full = specs(args.runs)
-    start = time.perf_counter()
-    results = train_batch(full)
-    batch_s = time.perf_counter() - start
-    steps = sum(r.total_steps for r in results)
+    with tempfile.TemporaryDirectory() as cache_dir:
+        cold = _first_call_in_a_fresh_process(cache_dir)
+        warm = _first_call_in_a_fresh_process(cache_dir)
+    _, first_call_s = _timed(kernel.warm_up)
+    here = "compiled" if sum(kernel.train_run.stats.cache_misses.values()) else "loaded from numba's cache"
     print(
-        f"Table 1 ({len(WORLDS)} worlds x {len(ALGORITHMS)} planners x {args.runs} runs, {args.state} states): "
-        f"{batch_s:.2f} s training + {build_s:.2f} s building the models; "
-        f"{steps} environment steps, {steps / batch_s:,.0f} steps/s"
+        f"kernel: compile {cold['seconds']:.2f} s (fresh process, empty cache); load from the cache "
+        f"{warm['seconds']:.2f} s (a second process; compiled again: {warm['compiled']}); "
+        f"this process's first call {first_call_s:.2f} s ({here})"
+    )
+
+    config = protocol_config(args.protocol, state=args.state)
+    models, build_s = _timed(lambda: {name: build_model(resolve_world(name), config) for name in WORLDS})
+
+    def specs(n_runs, algos=ALGORITHMS):
+        return [RunSpec(models[w], a, s) for w in WORLDS for a in algos for s in range(n_runs)]
+
+    print(f"protocol {args.protocol}, {args.state} states; worlds {', '.join(WORLDS)}")
+    print(
+        "single run (each planner's seed 0 on each world, one run at a time; the model's tables "
+        f"prepared beforehand; the kernel's best of {REPEATS}):"
+    )
+    total_steps = total_kernel_s = total_loop_s = 0.0
+    for algo in ALGORITHMS:
+        runs = specs(1, (algo,))
+        tables = [kernel_tables(spec.model, spec.algo) for spec in runs]
+        kernel_s = loop_s = 0.0
+        same = True
+        for spec, spec_tables in zip(runs, tables):
+            timings = [_timed(train_run_with_q, spec, spec_tables) for _ in range(REPEATS)]
+            kernel_s += min(seconds for _, seconds in timings)
+            slow, seconds = _timed(train_one, spec)
+            loop_s += seconds
+            same &= timings[0][0][0] == slow
+        steps = sum(train_run_with_q(spec, t)[0].total_steps for spec, t in zip(runs, tables))
+        total_steps += steps
+        total_kernel_s += kernel_s
+        total_loop_s += loop_s
+        print(
+            f"  {algo:6s} {steps:7d} steps: kernel {_rate(steps, kernel_s)}, plain loop {_rate(steps, loop_s)}; "
+            f"kernel {loop_s / kernel_s:,.0f}x faster; identical results: {same}"
+        )
+    print(
+        f"  all    {int(total_steps):7d} steps: kernel {_rate(total_steps, total_kernel_s)}, "
+        f"plain loop {_rate(total_steps, total_loop_s)}; kernel {total_loop_s / total_kernel_s:,.0f}x faster"
     )
 
     subset = specs(args.loop_runs)
-    start = time.perf_counter()
-    batch_subset = train_batch(subset)
-    batch_subset_s = time.perf_counter() - start
-    start = time.perf_counter()
-    loop_subset = [train_one(spec) for spec in subset]
-    loop_s = time.perf_counter() - start
-    same = batch_subset == loop_subset
+    batch_subset, batch_subset_s = _timed(train_batch, subset)
+    loop_subset, loop_s = _timed(lambda: [train_one(spec) for spec in subset])
     steps = sum(r.total_steps for r in loop_subset)
     print(
-        f"same {len(subset)} runs ({steps} steps): batch {batch_subset_s:.2f} s ({steps / batch_subset_s:,.0f} steps/s), "
-        f"plain loop {loop_s:.2f} s ({steps / loop_s:,.0f} steps/s); "
-        f"batch is {loop_s / batch_subset_s:.1f}x faster; identical results: {same}"
+        f"batch of the same {len(subset)} runs ({args.loop_runs} seeds, {steps} steps): kernel {batch_subset_s:.3f} s "
+        f"({_rate(steps, batch_subset_s)}), plain loop {loop_s:.1f} s ({_rate(steps, loop_s)}); "
+        f"kernel {loop_s / batch_subset_s:,.0f}x faster; identical results: {batch_subset == loop_subset}"
     )
+
+    full = specs(args.runs)
+    results, batch_s = _timed(train_batch, full)
+    steps = sum(r.total_steps for r in results)
+    print(
+        f"Table 1 ({len(WORLDS)} worlds x {len(ALGORITHMS)} planners x {args.runs} runs): "
+        f"{batch_s:.3f} s training ({_rate(steps, batch_s)}) + {build_s:.2f} s building the models; {steps} steps"
+    )
+    if args.jobs > 1:
+        parallel, parallel_s = _timed(train_batch, full, jobs=args.jobs)
+        print(
+            f"Table 1 in {args.jobs} worker processes: {parallel_s:.3f} s ({_rate(steps, parallel_s)}); "
+            f"same results: {parallel == results}"
+        )
     per_run_loop_s = loop_s / len(subset)
     print(
         f"the full Table 1 by the plain loop would take about {per_run_loop_s * len(full):.0f} s "
-        f"({batch_s and per_run_loop_s * len(full) / batch_s:.0f}x the batch)"
+        f"({per_run_loop_s * len(full) / batch_s:,.0f}x the kernel in one process)"
     )
 
 

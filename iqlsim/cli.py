@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "iqlsim.commands.compare",
     "iqlsim.commands.simulate",
     "iqlsim.commands.world",
+    "iqlsim.commands.report",
 )
 
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import errno
 import io
 import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -33,9 +35,43 @@ def _umask() -> int:
     return mask
 
 
+class NotARegularFile(OSError):
+    """An output path names something other than a regular file (a device, a pipe, a socket, a
+    folder): renaming over it would destroy it (``--out /dev/null`` as root), so it is refused."""
+
+
+def refuse_special(path: Path) -> None:
+    """Raise :class:`NotARegularFile` if ``path`` exists and is not a regular file (a symlink is
+    judged by itself: renaming replaces the link, never its target)."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    if stat.S_ISREG(mode) or stat.S_ISLNK(mode):
+        return
+    kind = (
+        "a folder"
+        if stat.S_ISDIR(mode)
+        else "a device"
+        if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+        else "a pipe"
+        if stat.S_ISFIFO(mode)
+        else "a socket"
+        if stat.S_ISSOCK(mode)
+        else "not a regular file"
+    )
+    raise NotARegularFile(
+        errno.EEXIST,
+        f"is {kind}, not a regular file: refusing to replace it (choose another --out)",
+        str(path),
+    )
+
+
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers see the old file or the whole new one."""
+    """Write ``data`` to ``path`` so that readers see the old file or the whole new one. Only a
+    regular file (or nothing) is ever replaced."""
     path = Path(path)
+    refuse_special(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:

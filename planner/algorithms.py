@@ -52,6 +52,19 @@ def get_algorithm(name: str) -> Algorithm:
         ) from None
 
 
+def nnql_reward_prior(model: GridModel) -> np.ndarray:
+    """Song et al.'s settled activity on the reward's own scale: the most a cell can earn
+    following the optimal policy when only the goal pays, goal_reward * gamma^(m - 1) for a cell
+    m moves from the goal (the reward is paid on the move into it), 0 at the goal itself
+    (terminal) and where the goal cannot be reached. It is the wave of
+    :func:`planner.field.wave_activity` with one gamma per move, scaled by the goal reward."""
+    config = model.config
+    activity = wave_activity(model, config.gamma, per_move=True)  # gamma^m, 1 at the goal
+    value = config.goal_reward * activity / config.gamma
+    value.reshape(-1)[model.goal_cell] = 0.0
+    return value
+
+
 def initial_q_table(model: GridModel, algorithm: Algorithm) -> np.ndarray:
     """The Q-table a run starts from, shaped [n_obs, 8] for the configured state model.
 
@@ -65,6 +78,8 @@ def initial_q_table(model: GridModel, algorithm: Algorithm) -> np.ndarray:
         return np.zeros((n_obs, model.next_cell.shape[1]))
     if algorithm.init == "potential":
         value = potential_field(model.world, config).reshape(-1)
+    elif config.nn_prior == "reward":
+        value = nnql_reward_prior(model).reshape(-1)
     else:
         value = config.nn_scale * wave_activity(model, config.nn_decay).reshape(-1)
     next_cell_full = model.next_full // N_HEADINGS

@@ -28,16 +28,29 @@ def _f(default: Any, help_text: str) -> Any:
 class PlannerConfig:
     """Hyper-parameters of the grid learners (CQL, SARSA, NNQL, IQL) and their rewards."""
 
+    protocol: str = _f(
+        "settled",
+        "training protocol (exploration and stop rule), see planner/protocols.py: settled, paper, factorial, "
+        "constant, or NAME@K with window K; sets the protocol's fields, which explicit options override",
+    )
     state: Literal["cell", "cell_heading"] = _f(
         "cell", "learner state: the grid cell (the paper's) or the cell plus the previous move"
     )
     alpha: float = _f(0.5, "learning rate of the Bellman update (Eq. 1)")
-    gamma: float = _f(0.95, "discount factor (Eq. 1, Eq. 3)")
-    epsilon: float = _f(0.5, "exploration probability of the first episode (Alg. 3)")
-    epsilon_schedule: Literal["harmonic", "factorial", "constant"] = _f(
-        "harmonic",
-        "epsilon in episode i: harmonic eps/i, factorial (Alg. 3's 'eps = eps/i' applied cumulatively), constant",
+    alpha_decay: float = _f(
+        0.0, "step size of the n-th update of a pair is alpha / n^alpha_decay (0: constant alpha, Eq. 1)"
     )
+    gamma: float = _f(0.95, "discount factor (Eq. 1, Eq. 3)")
+    epsilon: float = _f(1.0, "exploration probability of the first episode (Alg. 3)")
+    epsilon_schedule: Literal["harmonic", "factorial", "constant", "exponential"] = _f(
+        "constant",
+        "epsilon in episode i: harmonic eps/i, factorial (Alg. 3's 'eps = eps/i' applied cumulatively), "
+        "constant, exponential eps * epsilon_decay^(i-1)",
+    )
+    epsilon_decay: float = _f(
+        0.995, "exponential schedule: epsilon is multiplied by this after every episode"
+    )
+    epsilon_min: float = _f(0.0, "exploration floor: epsilon never falls below this (0: exploration may die)")
     temperature: float = _f(2.0, "Boltzmann temperature tau of the first episode (Eq. 4)")
     temperature_decay: float = _f(0.9, "tau is multiplied by this after every episode (annealing)")
     temperature_min: float = _f(0.05, "tau never falls below this")
@@ -60,12 +73,33 @@ class PlannerConfig:
     field_attraction: float = _f(20.0, "Eq. 2: scale of the attractive potential k/(d_goal + 1)")
     field_repulsion: float = _f(2.0, "Eq. 2: scale of the repulsive potential -k/d_obstacle")
     field_repels_border: bool = _f(True, "Eq. 2: the cells just outside the grid repel like obstacles")
-    nn_decay: float = _f(0.9, "NNQL: activity kept per cell of wave travel in the wave-expansion network")
-    nn_scale: float = _f(20.0, "NNQL: Q0(s,a) = r(s,a) + gamma * nn_scale * x(s')")
-    max_episodes: int = _f(1000, "a run that has not converged after this many episodes stops, unconverged")
+    nn_prior: Literal["reward", "free"] = _f(
+        "reward",
+        "NNQL's prior scale: reward = Song et al.'s settled activity as the discounted goal reward along the "
+        "shortest route (goal_reward * gamma^(moves-1)); free = nn_scale * nn_decay^(length)",
+    )
+    nn_decay: float = _f(
+        0.9, "NNQL (nn_prior free): activity kept per cell of wave travel in the wave-expansion network"
+    )
+    nn_scale: float = _f(20.0, "NNQL (nn_prior free): Q0(s,a) = r(s,a) + gamma * nn_scale * x(s')")
+    exploring_starts: float = _f(
+        0.0,
+        "probability that an episode starts at a uniformly drawn free cell instead of the start (exploring "
+        "starts; 0: every episode starts at the start, as in the paper)",
+    )
+    max_episodes: int = _f(5000, "a run that has not converged after this many episodes stops, unconverged")
     max_steps: int = _f(1000, "an episode is cut (truncated, not terminal) after this many moves")
     convergence_window: int = _f(
-        10, "K: converged once the greedy path reaches the goal unchanged K episodes running"
+        30, "K: converged once the greedy path reaches the goal unchanged K episodes running"
+    )
+    stop_rule: Literal["path", "path_values", "return"] = _f(
+        "path_values",
+        "converged when, K episodes running: path = the same goal-reaching greedy path; path_values = that and "
+        "no Q entry at its states moved more than value_tolerance; return = the greedy path's discounted "
+        "return (an evaluation rollout) stayed within value_tolerance",
+    )
+    value_tolerance: float = _f(
+        0.05, "stop rules path_values and return: the largest change allowed within the window (reward units)"
     )
 
     def validate(self) -> PlannerConfig:
@@ -75,12 +109,26 @@ class PlannerConfig:
             value = getattr(self, name)
             return ConfigError(f"--{name.replace('_', '-')} {value!r}: {why}")
 
+        from planner.protocols import parse_protocol  # protocols builds on this module
+
+        parse_protocol(self.protocol)
+
         for name in ("alpha", "gamma"):
             value = getattr(self, name)
             if not (0.0 < value <= 1.0) or not math.isfinite(value):
                 raise bad(name, "must be in (0, 1]")
         if not (0.0 <= self.epsilon <= 1.0):
             raise bad("epsilon", "must be in [0, 1]")
+        if not (0.0 <= self.alpha_decay <= 1.0):
+            raise bad("alpha_decay", "must be in [0, 1] (1 averages the targets; 0.5-1 meets Robbins-Monro)")
+        if not (0.0 <= self.exploring_starts <= 1.0):
+            raise bad("exploring_starts", "must be a probability in [0, 1]")
+        if not (0.0 < self.epsilon_decay <= 1.0):
+            raise bad("epsilon_decay", "must be in (0, 1]")
+        if not (0.0 <= self.epsilon_min <= 1.0):
+            raise bad("epsilon_min", "must be in [0, 1]")
+        if not (self.value_tolerance > 0.0 and math.isfinite(self.value_tolerance)):
+            raise bad("value_tolerance", "must be a positive number")
         for name in ("temperature", "temperature_min"):
             if not (getattr(self, name) > 0.0 and math.isfinite(getattr(self, name))):
                 raise bad(name, "must be a positive number")

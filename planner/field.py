@@ -29,7 +29,7 @@ def potential_field(world: World, config: PlannerConfig) -> np.ndarray:
     return attraction + repulsion
 
 
-def wave_activity(model: GridModel, decay: float) -> np.ndarray:
+def wave_activity(model: GridModel, decay: float, per_move: bool = False) -> np.ndarray:
     """The settled activity [y, x] of a dynamic wave expansion network (Song et al., the paper's [9]).
 
     One neuron per cell. The goal neuron is clamped to 1 by its external input, obstacle
@@ -42,8 +42,13 @@ def wave_activity(model: GridModel, decay: float) -> np.ndarray:
     A wave of activity thus spreads from the goal and settles, after at most as many updates
     as the longest free path, at ``decay ** (geodesic distance to the goal)``; cells that
     cannot reach the goal stay at 0. The update is iterated until no activity changes.
+
+    With ``per_move`` every synapse attenuates by ``decay`` whatever the move's length, so the
+    activity settles at ``decay ** (moves to the goal)``: with decay = gamma, the discounted
+    value of the goal reward along the shortest route in moves.
     """
-    weight = np.where(model.legal, decay ** MOVE_LENGTH[None, :], 0.0)  # [C, A], 0: no synapse
+    lengths = np.ones_like(MOVE_LENGTH) if per_move else MOVE_LENGTH
+    weight = np.where(model.legal, decay ** lengths[None, :], 0.0)  # [C, A], 0: no synapse
     activity = np.zeros(model.n_cells)
     activity[model.goal_cell] = 1.0
     for _ in range(model.n_cells):

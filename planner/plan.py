@@ -16,6 +16,7 @@ from planner.algorithms import get_algorithm
 from planner.config import ALGORITHMS, REFERENCES, PlannerConfig
 from planner.metrics import path_metrics
 from planner.model import GridModel, build_model
+from planner.optimum import Optimum, learner_optimum, path_regret
 from planner.reference import reference_path
 from planner.train import RunSpec, TrainResult, train_batch
 from worlds import World
@@ -32,6 +33,7 @@ class PlanResult:
     world_file: str
     algo: str
     seed: int
+    protocol: str
     state: str
     converged: bool
     episodes: int
@@ -41,6 +43,7 @@ class PlanResult:
     waypoints_m: tuple[tuple[float, float], ...]
     metrics: dict[str, float | int] | None
     gaps: dict[str, float] | None
+    regret: dict[str, Any] | None  # against the exact optimum of the learner's own MDP
     config: dict[str, Any]
     steps_per_episode: tuple[int, ...] = field(repr=False)
 
@@ -50,6 +53,7 @@ class PlanResult:
             "world_file": self.world_file,
             "algo": self.algo,
             "seed": self.seed,
+            "protocol": self.protocol,
             "state": self.state,
             "converged": self.converged,
             "episodes": self.episodes,
@@ -59,6 +63,7 @@ class PlanResult:
             "waypoints_m": [list(p) for p in self.waypoints_m],
             "metrics": self.metrics,
             "gaps": self.gaps,
+            "regret": self.regret,
             "config": self.config,
             "steps_per_episode": list(self.steps_per_episode),
         }
@@ -84,7 +89,12 @@ def _references(model: GridModel) -> _References:
 
 
 def _result(
-    model: GridModel, refs: _References, algo: str, seed: int, trained: TrainResult | None
+    model: GridModel,
+    refs: _References,
+    algo: str,
+    seed: int,
+    trained: TrainResult | None,
+    optimum: Optimum | None = None,
 ) -> PlanResult:
     world, config = model.world, model.config
     if trained is None:  # a reference: solved exactly, no learning
@@ -104,11 +114,15 @@ def _result(
             "length_over_shortest_cells": metrics["length_cells"] - refs.shortest["length_cells"],
             "cost_over_optimal": metrics["cost"] - refs.optimal["cost"],
         }
+    regret = None
+    if optimum is not None:
+        regret = path_regret(optimum, model, tuple(path) or None).to_dict()
     return PlanResult(
         world=world.name,
         world_file=portable_source(world.source),
         algo=algo,
         seed=seed,
+        protocol=config.protocol,
         state=config.state,
         converged=converged,
         episodes=episodes,
@@ -118,6 +132,7 @@ def _result(
         waypoints_m=tuple(world.cell_centre_m(x, y) for x, y in path),
         metrics=metrics,
         gaps=gaps,
+        regret=regret,
         config=config.to_dict(),
         steps_per_episode=curve,
     )
@@ -132,9 +147,12 @@ class PlanRequest:
 
 
 def plan_many(
-    requests: Sequence[PlanRequest], on_run_done: Callable[[int, TrainResult], None] | None = None
+    requests: Sequence[PlanRequest],
+    on_run_done: Callable[[int, TrainResult], None] | None = None,
+    jobs: int = 1,
 ) -> list[PlanResult]:
-    """Plan every request; the learners of all of them train together in one batch."""
+    """Plan every request; the learners' runs are spread over ``jobs`` processes (the results do
+    not depend on it)."""
     models: dict[tuple[int, PlannerConfig], GridModel] = {}
     refs: dict[tuple[int, PlannerConfig], _References] = {}
     keys = []
@@ -151,9 +169,21 @@ def plan_many(
         keys.append(key)
     learner_index = [i for i, r in enumerate(requests) if r.algo not in REFERENCES]
     specs = [RunSpec(models[keys[i]], requests[i].algo, requests[i].seed) for i in learner_index]
-    trained = dict(zip(learner_index, train_batch(specs, on_run_done)))
+    trained = dict(zip(learner_index, train_batch(specs, on_run_done, jobs=jobs)))
+    optima: dict[tuple[tuple[int, PlannerConfig], str], Optimum] = {}
+    for i in learner_index:  # value iteration once per model and learner
+        okey = (keys[i], requests[i].algo)
+        if okey not in optima:
+            optima[okey] = learner_optimum(models[keys[i]], requests[i].algo)
     return [
-        _result(models[key], refs[key], request.algo, request.seed, trained.get(i))
+        _result(
+            models[key],
+            refs[key],
+            request.algo,
+            request.seed,
+            trained.get(i),
+            optima.get((key, request.algo)),
+        )
         for i, (request, key) in enumerate(zip(requests, keys))
     ]
 

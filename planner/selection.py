@@ -1,11 +1,15 @@
 """Action selection: epsilon-greedy (CQL, SARSA, NNQL) and the paper's improved strategy (IQL).
 
 Every function works on a batch of rows (one per run) and takes its uniform random numbers as
-arguments, so that a batch of runs and a single run draw from the same per-run streams and
-choose bit for bit the same actions.
+arguments, so that the plain loop and the compiled kernel (:mod:`planner.kernel`) draw from the
+same per-run streams and choose bit for bit the same actions. Eq. 4's exponential is therefore
+the scalar libm ``math.exp`` per element, the one compiled code calls: numpy's vectorised
+``np.exp`` may differ from it in the last bit.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -20,8 +24,15 @@ def n_uniforms(heuristic_tries: int) -> int:
     return U_TRIES + heuristic_tries
 
 
-def epsilon_at(episode: int, epsilon: float, schedule: str) -> float:
-    """Alg. 3's ``eps = eps / i`` for episode ``i`` (1-based) under the chosen reading."""
+def epsilon_at(episode: int, epsilon: float, schedule: str, floor: float = 0.0, decay: float = 1.0) -> float:
+    """Alg. 3's ``eps = eps / i`` for episode ``i`` (1-based) under the chosen reading, never
+    below ``floor`` (an exploration floor keeps exploring after the schedule has decayed)."""
+    return max(floor, _scheduled_epsilon(episode, epsilon, schedule, decay))
+
+
+def _scheduled_epsilon(episode: int, epsilon: float, schedule: str, decay: float) -> float:
+    if schedule == "exponential":
+        return epsilon * decay ** (episode - 1)
     if schedule == "constant":
         return epsilon
     if schedule == "harmonic":
@@ -39,15 +50,24 @@ def temperature_at(episode: int, temperature: float, decay: float, minimum: floa
     return max(minimum, temperature * decay ** (episode - 1))
 
 
+_libm_exp = np.frompyfunc(math.exp, 1, 1)
+
+
+def boltzmann_weights(q: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Eq. 4's unnormalised exp((Q(s,a) - max_a Q(s,a)) / tau), rows of ``q`` [R, 8], with
+    ``math.exp`` per element (see the module docstring)."""
+    return _libm_exp((q - q.max(axis=1, keepdims=True)) / tau[:, None]).astype(np.float64)
+
+
 def boltzmann_probabilities(q: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """Eq. 4: P(a) = exp(Q(s,a)/tau) / sum_i exp(Q(s,a_i)/tau), rows of ``q`` [R, 8]."""
-    weights = np.exp((q - q.max(axis=1, keepdims=True)) / tau[:, None])
+    weights = boltzmann_weights(q, tau)
     return weights / weights.sum(axis=1, keepdims=True)
 
 
 def sample_boltzmann(q: np.ndarray, tau: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Draw one action per row from Eq. 4 by inverting the cumulative weights with ``u``."""
-    weights = np.exp((q - q.max(axis=1, keepdims=True)) / tau[:, None])
+    weights = boltzmann_weights(q, tau)
     cumulative = np.cumsum(weights, axis=1)
     threshold = u * cumulative[:, -1]
     return np.minimum((cumulative <= threshold[:, None]).sum(axis=1), N_ACTIONS - 1)

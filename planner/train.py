@@ -1,10 +1,12 @@
-"""The one training loop of all four learners, run for a whole batch of runs at once.
+"""The one training loop of all four learners, compiled; ``train_batch`` runs a list of runs.
 
 A batch is any list of runs: different seeds, algorithms, worlds and configurations. Every run
-has its own Q-table (stacked in one array), its own episode counter and its own random stream,
-and its episodes start and end independently; each batch step advances every run by one move
-with a few dozen numpy operations. A run's result does not depend on what else is in its batch:
-it is bit for bit what :mod:`planner.train_loop` (the plain per-step loop) computes for it alone.
+has its own Q-table, its own episode counter and its own random streams, so a run's result does
+not depend on what else is in its batch (nor on how many worker processes share it out). Each
+run is trained by :func:`planner.kernel.train_run`, compiled with numba: the whole training,
+the greedy-path evaluation and the stop rule included, with Python drawing the run's uniforms
+and episode starts in blocks and the kernel consuming them. The result is bit for bit
+what :mod:`planner.train_loop` (the readable plain per-step loop, the specification) computes.
 
 Per step and run (Eq. 1 and its SARSA twin):
   choose a_t from Q(s_t) (epsilon-greedy, or Alg. 3 for IQL);
@@ -16,21 +18,25 @@ An episode ends at the goal or after ``max_steps`` moves (a cut, not a terminal 
 last transition of a cut episode has no next action and is not updated).
 
 Convergence (``docs/planner.md``): after every episode the greedy path from the start is
-traced; a run has converged when the same goal-reaching greedy path has been seen after K
-consecutive episodes, and its ``episodes`` is the first of those K. It then stops training.
+traced; a run has converged when the stop rule (:class:`ConvergenceTracker`) has seen the same
+goal-reaching greedy result after K consecutive episodes, and its ``episodes`` is the first of
+those K. It then stops training.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
+from planner import kernel
 from planner.algorithms import get_algorithm, initial_q_table
-from planner.model import N_HEADINGS, GridModel
-from planner.selection import epsilon_at, n_uniforms, select_actions, temperature_at
-from planner.updates import q_learning_target, sarsa_target, td_step
+from planner.model import N_HEADINGS, NO_HEADING, GridModel
+from planner.selection import epsilon_at, n_uniforms, temperature_at
 
 #: Uniform draws are taken from each run's generator in blocks of this many steps.
 DRAW_BLOCK_STEPS = 512
@@ -59,228 +65,378 @@ class TrainResult:
     steps_per_episode: tuple[int, ...] = field(repr=False)
 
 
-def greedy_path(model: GridModel, q_table: np.ndarray, obs_of_full: np.ndarray) -> tuple[int, ...] | None:
-    """Cells of the greedy path from the start (ties to the lowest action), None if it does not
-    reach the goal: it collides (the robot would stay put forever) or revisits a state."""
+class EpisodeStarts:
+    """Where each episode of a run begins: the start, or with probability ``exploring_starts`` a
+    free non-goal cell drawn uniformly (no heading yet). The draws come from a generator of their
+    own, seeded from the run's seed, so the per-step stream is the same with or without them."""
+
+    def __init__(self, model: GridModel, seed: int):
+        self.start = model.start_full
+        self.probability = model.config.exploring_starts
+        if self.probability > 0.0:
+            free = np.flatnonzero(~model.world.obstacles.reshape(-1))
+            self.cells = free[free != model.goal_cell]
+            self.rng = np.random.default_rng([seed, 1])
+
+    def next(self) -> int:
+        if self.probability == 0.0 or self.rng.random() >= self.probability:
+            return self.start
+        return int(self.cells[self.rng.integers(self.cells.size)]) * N_HEADINGS + NO_HEADING
+
+    def draw(self, n_episodes: int) -> np.ndarray:
+        """The starts of the next ``n_episodes`` episodes, as :meth:`next` gives them one by one."""
+        if self.probability == 0.0:
+            return np.full(n_episodes, self.start, dtype=np.int64)
+        return np.array([self.next() for _ in range(n_episodes)], dtype=np.int64)
+
+
+def greedy_full_path(
+    model: GridModel, q_table: np.ndarray, obs_of_full: np.ndarray
+) -> tuple[int, ...] | None:
+    """Full states of the greedy path from the start (ties to the lowest action), None if it does
+    not reach the goal: it collides (the robot would stay put forever) or revisits a state."""
     greedy = q_table.argmax(axis=1)
     full = model.start_full
-    cells = [full // N_HEADINGS]
+    states = [full]
     seen = {full}
     next_full = model.next_full
     while not model.is_goal_full[full]:
-        nxt = int(next_full[full, greedy[obs_of_full[full]]])
-        if nxt in seen:
+        full = int(next_full[full, greedy[obs_of_full[full]]])
+        if full in seen:
             return None
-        seen.add(nxt)
-        cells.append(nxt // N_HEADINGS)
-        full = nxt
-    return tuple(cells)
+        seen.add(full)
+        states.append(full)
+    return tuple(states)
+
+
+def greedy_path(model: GridModel, q_table: np.ndarray, obs_of_full: np.ndarray) -> tuple[int, ...] | None:
+    """Cells of the greedy path from the start (see :func:`greedy_full_path`)."""
+    states = greedy_full_path(model, q_table, obs_of_full)
+    return None if states is None else tuple(full // N_HEADINGS for full in states)
 
 
 class ConvergenceTracker:
-    """Counts how many consecutive episodes ended with the same goal-reaching greedy path."""
+    """Counts the consecutive episodes after which the greedy result stayed the same.
 
-    def __init__(self, window: int):
+    ``rule`` is the config's ``stop_rule``: ``path`` compares the greedy path itself;
+    ``path_values`` also needs every entry of the Q rows at the path's states (all actions, so an
+    alternative still being learned counts) to stay within ``tolerance`` of the window's first;
+    ``return`` compares the greedy path's discounted return, within ``tolerance`` of the window's
+    first (equally good paths are one result). A greedy path that fails to reach the goal never
+    counts.
+    """
+
+    def __init__(self, window: int, rule: str = "path", tolerance: float = 0.0):
         self.window = window
+        self.rule = rule
+        self.tolerance = tolerance
         self.path: tuple[int, ...] | None = None
         self.since_episode = 0
         self.count = 0
+        self._reference: np.ndarray | float | None = None
+        self._counts: np.ndarray | None = None
 
-    def update(self, episode: int, path: tuple[int, ...] | None) -> bool:
-        """Record the greedy path after ``episode``; True once converged."""
-        if path is not None and path == self.path:
+    def update(
+        self,
+        episode: int,
+        path: tuple[int, ...] | None,
+        rows: np.ndarray | None = None,
+        path_return: float | None = None,
+        tested: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> bool:
+        """Record the greedy path (and its Q rows or return, as the rule needs) after ``episode``;
+        True once converged.
+
+        ``tested`` (path_values): the update counts [len, 8] of the path's states and which of
+        their moves are legal [len, 8]. A window completes only once every legal move at every
+        path state but the goal was updated again inside it: a value nobody re-tested has not
+        been shown to be settled (Alg. 2 never tries the moves away from the goal)."""
+        if self.rule == "return":
+            same = (
+                path is not None
+                and self._reference is not None
+                and abs(path_return - self._reference) <= self.tolerance
+            )
+            reference = path_return
+        else:
+            same = path is not None and path == self.path
+            if same and self.rule == "path_values":
+                same = float(np.abs(rows - self._reference).max()) <= self.tolerance
+            reference = None if rows is None else rows.copy()
+        if same:
             self.count += 1
+            self.path = path
         else:
             self.path, self.since_episode, self.count = path, episode, 1 if path is not None else 0
-        return self.count >= self.window
+            self._reference = reference if path is not None else None
+            self._counts = None if tested is None or path is None else tested[0].copy()
+        if self.count < self.window:
+            return False
+        if tested is None:
+            return True
+        counts, legal = tested
+        return bool(np.all((counts - self._counts)[:-1][legal[:-1]] >= 1))
+
+
+def make_tracker(config) -> ConvergenceTracker:
+    return ConvergenceTracker(config.convergence_window, config.stop_rule, config.value_tolerance)
+
+
+def greedy_evaluation(
+    model: GridModel,
+    q_table: np.ndarray,
+    obs_of_full: np.ndarray,
+    reward: np.ndarray,
+    config,
+    updates: np.ndarray | None = None,
+):
+    """After an episode: the greedy path (cells, or None), what the stop rule compares (Q rows
+    or return), and for path_values the path states' update counts and legal moves."""
+    full_path = greedy_full_path(model, q_table, obs_of_full)
+    if full_path is None:
+        return None, None, None, None
+    path = tuple(f // N_HEADINGS for f in full_path)
+    rows = path_q_rows(model, q_table, obs_of_full, full_path) if config.stop_rule == "path_values" else None
+    value = (
+        discounted_return(reward, model.next_full, full_path, config.gamma)
+        if config.stop_rule == "return"
+        else None
+    )
+    tested = None
+    if config.stop_rule == "path_values" and updates is not None:
+        states = np.asarray(full_path, dtype=np.int64)
+        tested = (updates[obs_of_full[states]], model.legal[states // N_HEADINGS])
+    return path, rows, value, tested
+
+
+def discounted_return(
+    reward: np.ndarray, next_full: np.ndarray, states: tuple[int, ...], gamma: float
+) -> float:
+    """sum_t gamma^t r_t along a path of full states (each step one legal lattice move)."""
+    total, discount = 0.0, 1.0
+    for here, there in zip(states, states[1:]):
+        action = int(np.flatnonzero(next_full[here] == there)[0])
+        total += discount * float(reward[here, action])
+        discount *= gamma
+    return total
+
+
+def path_q_rows(
+    model: GridModel, q_table: np.ndarray, obs_of_full: np.ndarray, path: tuple[int, ...] | None
+) -> np.ndarray | None:
+    """The Q rows [len, 8] of the learner's states along the greedy path (None without a path)."""
+    if path is None:
+        return None
+    return q_table[obs_of_full[np.asarray(path, dtype=np.int64)]]
 
 
 def _cells_xy(model: GridModel, path: tuple[int, ...] | None):
     return None if path is None else tuple(model.cell_xy(c) for c in path)
 
 
-class _Stack:
-    """Concatenates per-model and per-run tables into flat arrays with row offsets."""
-
-    def __init__(self):
-        self.parts: list[np.ndarray] = []
-        self.size = 0
-        self.offsets: dict[object, int] = {}
-
-    def add(self, key: object, table: np.ndarray) -> int:
-        if key not in self.offsets:
-            self.offsets[key] = self.size
-            self.parts.append(table)
-            self.size += table.shape[0]
-        return self.offsets[key]
-
-    def array(self) -> np.ndarray:
-        return np.concatenate(self.parts)
+#: The kernel is handed a run's uniforms this many blocks at a time (the same stream as one
+#: block at a time): a return to Python per chunk costs about 1%, and at most a chunk is drawn
+#: in vain at the end of a run.
+DRAW_CHUNK_BLOCKS = 2
+#: Exploring starts are drawn for this many episodes at a time (a Python call each).
+START_CHUNK_EPISODES = 64
 
 
-class _Live:
-    """The per-run arrays of the runs still training, kept in one place so that they shrink
-    together when runs finish (each numpy operation then works on the live runs only)."""
+class KernelTables(NamedTuple):
+    """A model's arrays as the kernel takes them, for one reward and one state model."""
 
-    def __init__(self, **arrays: np.ndarray):
-        self.__dict__.update(arrays)
+    next_full: np.ndarray
+    is_goal: np.ndarray
+    reward: np.ndarray
+    obs_of_full: np.ndarray
+    legal: np.ndarray
+    heuristic: np.ndarray
+    initial_q: np.ndarray
 
-    def keep(self, mask: np.ndarray) -> None:
-        for name, array in vars(self).items():
-            setattr(self, name, array[mask])
+
+def _c(array: np.ndarray, dtype) -> np.ndarray:
+    # One array type per argument (C order, writeable), so numba compiles the kernel once.
+    return np.require(array, dtype=dtype, requirements="CW")
+
+
+def kernel_tables(model: GridModel, algo: str) -> KernelTables:
+    """The arrays the kernel trains ``algo`` on ``model`` with (shared by all its runs)."""
+    algorithm = get_algorithm(algo)
+    return KernelTables(
+        next_full=_c(model.next_full, np.int64),
+        is_goal=_c(model.is_goal_full, np.bool_),
+        reward=_c(model.reward(algorithm.reward), np.float64),
+        obs_of_full=_c(model.obs_of_full(model.config.state), np.int64),
+        legal=_c(model.legal, np.bool_),
+        heuristic=_c(model.heuristic_actions, np.int64),
+        initial_q=_c(initial_q_table(model, algorithm), np.float64),
+    )
+
+
+@lru_cache(maxsize=64)
+def _schedules(
+    epsilon: float,
+    schedule: str,
+    floor: float,
+    decay: float,
+    temperature: float,
+    temperature_decay: float,
+    temperature_min: float,
+    n_episodes: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """epsilon and tau of episodes 1..n_episodes (the kernel reads them, never writes)."""
+    episodes = range(1, n_episodes + 1)
+    return (
+        np.array([epsilon_at(i, epsilon, schedule, floor, decay) for i in episodes], dtype=np.float64),
+        np.array([temperature_at(i, temperature, temperature_decay, temperature_min) for i in episodes]),
+    )
+
+
+def train_run_with_q(
+    spec: RunSpec, tables: KernelTables | None = None, buffers: dict[int, np.ndarray] | None = None
+) -> tuple[TrainResult, np.ndarray]:
+    """Train one run in the kernel; its result and final Q-table [n_obs, 8], bit for bit those
+    of :func:`planner.train_loop.train_one_with_q`. ``tables`` and ``buffers`` (draw buffers by
+    row width) may be shared by the runs of one model and algorithm."""
+    model, config = spec.model, spec.model.config
+    algorithm = get_algorithm(spec.algo)
+    if tables is None:
+        tables = kernel_tables(model, spec.algo)
+    epsilon, tau = _schedules(
+        config.epsilon,
+        config.epsilon_schedule,
+        config.epsilon_min,
+        config.epsilon_decay,
+        config.temperature,
+        config.temperature_decay,
+        config.temperature_min,
+        config.max_episodes,
+    )
+    width = n_uniforms(config.heuristic_tries)
+    buffers = {} if buffers is None else buffers
+    if width not in buffers:
+        buffers[width] = np.empty((DRAW_CHUNK_BLOCKS * DRAW_BLOCK_STEPS, width))
+    draws = buffers[width]
+    rng = np.random.default_rng(spec.seed)
+    rng.random(out=draws)
+    episode_starts = EpisodeStarts(model, spec.seed)
+    n_starts = config.max_episodes if config.exploring_starts == 0.0 else START_CHUNK_EPISODES
+    starts = episode_starts.draw(n_starts)
+
+    q = tables.initial_q.copy()
+    updates = np.zeros(q.shape, dtype=np.int64)
+    carry = kernel.new_carry()
+    curve = np.zeros(config.max_episodes, dtype=np.int64)
+    n_full = model.n_full
+    path = np.zeros(n_full, dtype=np.int64)
+    tracked = np.zeros(n_full, dtype=np.int64)
+    reference_rows = np.zeros((n_full, q.shape[1]))
+    reference_counts = np.zeros((n_full, q.shape[1]), dtype=np.int64)
+    visited = np.zeros(n_full, dtype=np.bool_)
+    cumulative = np.zeros(q.shape[1])
+    while True:
+        status = kernel.train_run(
+            tables.next_full,
+            tables.is_goal,
+            tables.reward,
+            tables.obs_of_full,
+            tables.legal,
+            tables.heuristic,
+            int(model.start_full),
+            algorithm.selection == "improved",
+            algorithm.update == "sarsa",
+            float(config.alpha),
+            float(config.alpha_decay),
+            float(config.gamma),
+            int(config.heuristic_tries),
+            int(config.max_steps),
+            int(config.max_episodes),
+            epsilon,
+            tau,
+            kernel.STOP_RULES.index(config.stop_rule),
+            int(config.convergence_window),
+            float(config.value_tolerance),
+            draws,
+            starts,
+            q,
+            updates,
+            carry,
+            curve,
+            path,
+            tracked,
+            reference_rows,
+            reference_counts,
+            visited,
+            cumulative,
+        )
+        if status == kernel.DONE:
+            break
+        if status == kernel.NEED_DRAWS:
+            rng.random(out=draws)
+            carry["draw_row"] = 0
+        else:
+            starts = episode_starts.draw(START_CHUNK_EPISODES)
+            carry["start_row"] = 0
+
+    run = carry[0]
+    episode, converged, length = int(run["episode"]), bool(run["converged"]), int(run["path_length"])
+    cells = None if length < 0 else tuple(int(full) // N_HEADINGS for full in path[:length])
+    result = TrainResult(
+        algo=spec.algo,
+        seed=spec.seed,
+        converged=converged,
+        episodes=int(run["since_episode"]) if converged else episode,
+        episodes_trained=episode,
+        total_steps=int(run["total_steps"]),
+        path_cells=_cells_xy(model, cells),
+        steps_per_episode=tuple(curve[:episode].tolist()),
+    )
+    return result, q
 
 
 def train_batch(
-    specs: Sequence[RunSpec], on_run_done: Callable[[int, TrainResult], None] | None = None
+    specs: Sequence[RunSpec],
+    on_run_done: Callable[[int, TrainResult], None] | None = None,
+    jobs: int = 1,
 ) -> list[TrainResult]:
-    """Train every run of ``specs`` to convergence (or its episode limit), in one batch."""
-    n_runs = len(specs)
-    if n_runs == 0:
-        return []
-    algorithms = [get_algorithm(spec.algo) for spec in specs]
-    configs = [spec.model.config for spec in specs]
+    """Train every run of ``specs`` to convergence (or its episode limit); results in the order
+    of ``specs``. ``jobs`` > 1 shares the runs out to that many worker processes: the results
+    are the same whatever ``jobs`` is, and ``on_run_done(index, result)`` is still called here,
+    as each run's result arrives."""
+    if jobs > 1 and len(specs) > 1:
+        return _train_in_workers(specs, on_run_done, jobs)
+    tables: dict[tuple[int, str], KernelTables] = {}
+    buffers: dict[int, np.ndarray] = {}
+    results = []
+    for index, spec in enumerate(specs):
+        key = (id(spec.model), spec.algo)
+        if key not in tables:
+            tables[key] = kernel_tables(spec.model, spec.algo)
+        result = train_run_with_q(spec, tables[key], buffers)[0]
+        results.append(result)
+        if on_run_done is not None:
+            on_run_done(index, result)
+    return results
 
-    full_tables, cell_tables, reward_tables, obs_tables, q_tables = (
-        _Stack(),
-        _Stack(),
-        _Stack(),
-        _Stack(),
-        _Stack(),
-    )
-    full_offset = np.empty(n_runs, dtype=np.int64)  # row offsets of each run's tables
-    cell_offset = np.empty(n_runs, dtype=np.int64)
-    reward_offset = np.empty(n_runs, dtype=np.int64)
-    obs_offset = np.empty(n_runs, dtype=np.int64)
-    q_offset = np.empty(n_runs, dtype=np.int64)
-    obs_of_full_by_run = []
-    initial: dict[tuple[int, str], np.ndarray] = {}  # computed once per model and algorithm
-    for r, (spec, algorithm) in enumerate(zip(specs, algorithms)):
-        model, state = spec.model, spec.model.config.state
-        full_offset[r] = full_tables.add(id(model), np.column_stack([model.next_full, model.is_goal_full]))
-        cell_offset[r] = cell_tables.add(id(model), np.column_stack([model.legal, model.heuristic_actions]))
-        reward_offset[r] = reward_tables.add((id(model), algorithm.reward), model.reward(algorithm.reward))
-        obs_of_full = model.obs_of_full(state)
-        obs_of_full_by_run.append(obs_of_full)
-        obs_offset[r] = obs_tables.add((id(model), state), obs_of_full)
-        key = (id(model), algorithm.name)
-        if key not in initial:
-            initial[key] = initial_q_table(model, algorithm)
-        q_offset[r] = q_tables.add(r, initial[key])
-    full_stack = full_tables.array()
-    next_full = full_stack[:, :8]
-    is_goal = full_stack[:, 8].astype(bool)
-    cell_stack = cell_tables.array()
-    legal = cell_stack[:, :8].astype(bool)
-    heuristic = cell_stack[:, 8:11]
-    reward = reward_tables.array()
-    obs_of = obs_tables.array()
-    q = q_tables.array().astype(np.float64)
-    del full_stack, cell_stack
 
-    widths = [n_uniforms(c.heuristic_tries) for c in configs]
-    generators = [np.random.default_rng(spec.seed) for spec in specs]
-    live = _Live(
-        run=np.arange(n_runs),
-        full_offset=full_offset,
-        cell_offset=cell_offset,
-        reward_offset=reward_offset,
-        obs_offset=obs_offset,
-        q_offset=q_offset,
-        alpha=np.array([c.alpha for c in configs]),
-        gamma=np.array([c.gamma for c in configs]),
-        improved=np.array([a.selection == "improved" for a in algorithms]),
-        sarsa=np.array([a.update == "sarsa" for a in algorithms]),
-        tries=np.array([c.heuristic_tries for c in configs], dtype=np.int64),
-        max_steps=np.array([c.max_steps for c in configs], dtype=np.int64),
-        draws=np.zeros((n_runs, DRAW_BLOCK_STEPS, max(widths))),
-        state=np.array([spec.model.start_full for spec in specs], dtype=np.int64),
-        episode=np.ones(n_runs, dtype=np.int64),
-        epsilon=np.array([epsilon_at(1, c.epsilon, c.epsilon_schedule) for c in configs]),
-        tau=np.array(
-            [temperature_at(1, c.temperature, c.temperature_decay, c.temperature_min) for c in configs]
-        ),
-        steps_in_episode=np.zeros(n_runs, dtype=np.int64),
-        total_steps=np.zeros(n_runs, dtype=np.int64),
-        pending=np.zeros(n_runs, dtype=bool),  # SARSA: a transition waiting for its next action
-        pending_row=q_offset.copy(),
-        pending_action=np.zeros(n_runs, dtype=np.int64),
-        pending_reward=np.zeros(n_runs),
-    )
-    trackers = [ConvergenceTracker(c.convergence_window) for c in configs]
-    curves: list[list[int]] = [[] for _ in specs]
-    results: list[TrainResult | None] = [None] * n_runs
+def _train_share(specs: list[RunSpec]) -> list[TrainResult]:
+    return train_batch(specs)
 
-    step = 0
-    while live.run.size:
-        block_step = step % DRAW_BLOCK_STEPS
-        if block_step == 0:
-            for i, r in enumerate(live.run):
-                live.draws[i, :, : widths[r]] = generators[r].random((DRAW_BLOCK_STEPS, widths[r]))
-        u = live.draws[:, block_step]
-        state = live.state
-        full = live.full_offset + state
-        row = live.q_offset + obs_of[live.obs_offset + state]
-        cell = live.cell_offset + state // N_HEADINGS
-        action = select_actions(
-            q[row], u, live.epsilon, live.tau, live.improved, heuristic[cell], legal[cell], live.tries
-        )
 
-        # SARSA: the pending transition's target needs the action just chosen.
-        target = sarsa_target(live.pending_reward, live.gamma, q[row, action])
-        rate = np.where(live.pending, live.alpha, 0.0)
-        q[live.pending_row, live.pending_action] = td_step(
-            q[live.pending_row, live.pending_action], target, rate
-        )
-
-        nxt = next_full[full, action]
-        r_t = reward[live.reward_offset + state, action]
-        done = is_goal[live.full_offset + nxt]
-        next_row = live.q_offset + obs_of[live.obs_offset + nxt]
-        target = q_learning_target(r_t, live.gamma, q[next_row].max(axis=1), done)
-        rate = np.where(~live.sarsa | done, live.alpha, 0.0)  # SARSA waits for a_{t+1}, but not at the goal
-        q[row, action] = td_step(q[row, action], target, rate)
-        live.pending = live.sarsa & ~done
-        live.pending_row, live.pending_action, live.pending_reward = row, action, r_t
-
-        live.state = nxt
-        live.steps_in_episode += 1
-        live.total_steps += 1
-        ended = done | (live.steps_in_episode >= live.max_steps)
-        step += 1
-        if not ended.any():
-            continue
-        finished = np.zeros(live.run.size, dtype=bool)
-        for i in np.flatnonzero(ended):
-            r = int(live.run[i])
-            spec, config = specs[r], configs[r]
-            episode = int(live.episode[i])
-            curves[r].append(int(live.steps_in_episode[i]))
-            q_table = q[q_offset[r] : q_offset[r] + spec.model.n_obs(config.state)]
-            path = greedy_path(spec.model, q_table, obs_of_full_by_run[r])
-            converged = trackers[r].update(episode, path)
-            if converged or episode >= config.max_episodes:
-                finished[i] = True
-                results[r] = TrainResult(
-                    algo=spec.algo,
-                    seed=spec.seed,
-                    converged=converged,
-                    episodes=trackers[r].since_episode if converged else episode,
-                    episodes_trained=episode,
-                    total_steps=int(live.total_steps[i]),
-                    path_cells=_cells_xy(spec.model, path),
-                    steps_per_episode=tuple(curves[r]),
-                )
+def _train_in_workers(
+    specs: Sequence[RunSpec], on_run_done: Callable[[int, TrainResult], None] | None, jobs: int
+) -> list[TrainResult]:
+    # Compile (or load from numba's cache) here first, so that forked workers inherit the
+    # kernel and spawned ones find it cached instead of each compiling their own.
+    kernel.warm_up()
+    n_shares = min(len(specs), 4 * jobs)  # several per worker, to even out slow and fast runs
+    shares = [list(range(first, len(specs), n_shares)) for first in range(n_shares)]
+    results: list[TrainResult | None] = [None] * len(specs)
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(_train_share, [specs[i] for i in share]): share for share in shares}
+        for future in as_completed(futures):
+            for index, result in zip(futures[future], future.result()):
+                results[index] = result
                 if on_run_done is not None:
-                    on_run_done(r, results[r])
-                continue
-            live.episode[i] = episode + 1
-            live.epsilon[i] = epsilon_at(episode + 1, config.epsilon, config.epsilon_schedule)
-            live.tau[i] = temperature_at(
-                episode + 1, config.temperature, config.temperature_decay, config.temperature_min
-            )
-            live.state[i] = spec.model.start_full
-            live.steps_in_episode[i] = 0
-            live.pending[i] = False
-        if finished.any():
-            live.keep(~finished)  # a finished run costs the batch nothing from now on
+                    on_run_done(index, result)
     return results  # type: ignore[return-value]

@@ -1,19 +1,39 @@
 """The same training as :func:`planner.train.train_batch`, as a plain loop: one run, one step.
 
-It exists as the yardstick of the batch trainer: the benchmark times both on the same work and
-the tests check that both learn bit for bit the same thing. Read this one to understand the
-learning; read the batch one to see how it is made fast.
+This is the specification of the training; :func:`planner.kernel.train_run` is its compiled
+fast path, and the tests hold the two equal bit for bit. The benchmark times both on the same
+work. Read this one to understand the learning; read the kernel to see how it is made fast.
+
+To make bit-for-bit equality possible, the two transcendental functions of a step are the
+scalar libm ones that compiled code calls, not numpy's vectorised ufuncs (which may differ in
+the last bit): Eq. 4's exponential is ``math.exp`` per element (:mod:`planner.selection`), and
+the step size ``alpha / n^decay`` of :func:`planner.updates.step_size` is taken with
+``math.pow`` (:func:`_step_size`). Neither changes what the algorithm does.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from planner.algorithms import get_algorithm, initial_q_table
 from planner.model import N_HEADINGS
 from planner.selection import epsilon_at, n_uniforms, select_actions, temperature_at
-from planner.train import DRAW_BLOCK_STEPS, ConvergenceTracker, RunSpec, TrainResult, greedy_path
+from planner.train import (
+    DRAW_BLOCK_STEPS,
+    EpisodeStarts,
+    RunSpec,
+    TrainResult,
+    greedy_evaluation,
+    make_tracker,
+)
 from planner.updates import q_learning_target, sarsa_target, td_step
+
+
+def _step_size(alpha: float, decay: float, n_updates: int) -> float:
+    """:func:`planner.updates.step_size` of one pair, with the scalar libm ``math.pow``."""
+    return alpha / math.pow(n_updates, decay)
 
 
 def train_one(spec: RunSpec) -> TrainResult:
@@ -26,23 +46,31 @@ def train_one_with_q(spec: RunSpec) -> tuple[TrainResult, np.ndarray]:
     model, config = spec.model, spec.model.config
     algorithm = get_algorithm(spec.algo)
     q = initial_q_table(model, algorithm)
+    updates = np.zeros(q.shape, dtype=np.int64)
     reward = model.reward(algorithm.reward)
     obs_of_full = model.obs_of_full(config.state)
     rng = np.random.default_rng(spec.seed)
     width = n_uniforms(config.heuristic_tries)
     improved = np.array([algorithm.selection == "improved"])
     tries = np.array([config.heuristic_tries])
-    tracker = ConvergenceTracker(config.convergence_window)
+    tracker = make_tracker(config)
+    starts = EpisodeStarts(model, spec.seed)
     curve: list[int] = []
     total_steps = 0
     step = 0
     draws = np.empty((DRAW_BLOCK_STEPS, width))
     for episode in range(1, config.max_episodes + 1):
-        epsilon = np.array([epsilon_at(episode, config.epsilon, config.epsilon_schedule)])
+        epsilon = np.array(
+            [
+                epsilon_at(
+                    episode, config.epsilon, config.epsilon_schedule, config.epsilon_min, config.epsilon_decay
+                )
+            ]
+        )
         tau = np.array(
             [temperature_at(episode, config.temperature, config.temperature_decay, config.temperature_min)]
         )
-        state = model.start_full
+        state = starts.next()
         pending = None  # SARSA: (obs, action, reward) waiting for the next action
         steps = 0
         while True:
@@ -67,7 +95,9 @@ def train_one_with_q(spec: RunSpec) -> tuple[TrainResult, np.ndarray]:
             if pending is not None:
                 p_obs, p_action, p_reward = pending
                 target = sarsa_target(p_reward, config.gamma, q[obs, action])
-                q[p_obs, p_action] = td_step(q[p_obs, p_action], target, config.alpha)
+                updates[p_obs, p_action] += 1
+                rate = _step_size(config.alpha, config.alpha_decay, updates[p_obs, p_action])
+                q[p_obs, p_action] = td_step(q[p_obs, p_action], target, rate)
                 pending = None
             nxt = int(model.next_full[state, action])
             r = float(reward[state, action])
@@ -76,15 +106,17 @@ def train_one_with_q(spec: RunSpec) -> tuple[TrainResult, np.ndarray]:
                 pending = (obs, action, r)
             else:
                 target = q_learning_target(r, config.gamma, q[obs_of_full[nxt]].max(), done)
-                q[obs, action] = td_step(q[obs, action], target, config.alpha)
+                updates[obs, action] += 1
+                rate = _step_size(config.alpha, config.alpha_decay, updates[obs, action])
+                q[obs, action] = td_step(q[obs, action], target, rate)
             state = nxt
             steps += 1
             total_steps += 1
             if done or steps >= config.max_steps:
                 break
         curve.append(steps)
-        path = greedy_path(model, q, obs_of_full)
-        if tracker.update(episode, path) or episode == config.max_episodes:
+        path, rows, value, tested = greedy_evaluation(model, q, obs_of_full, reward, config, updates)
+        if tracker.update(episode, path, rows, value, tested) or episode == config.max_episodes:
             converged = tracker.count >= tracker.window
             result = TrainResult(
                 algo=spec.algo,

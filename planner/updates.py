@@ -21,3 +21,12 @@ def sarsa_target(reward, gamma, next_q_taken):
 def td_step(q_sa, target, alpha):
     """Q(s, a) moved a fraction ``alpha`` towards ``target`` (Eq. 1's (1 - alpha) Q + alpha target)."""
     return q_sa + alpha * (target - q_sa)
+
+
+def step_size(alpha, decay, n_updates):
+    """The step size of a pair's ``n_updates``-th update (1-based): ``alpha / n^decay``.
+
+    decay 0 is Eq. 1's constant alpha; 0.5 < decay <= 1 satisfies the Robbins-Monro conditions
+    under which SARSA's noisy on-policy targets average out while it still explores.
+    """
+    return alpha / np.power(n_updates, decay)

@@ -6,10 +6,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3.11}
 command -v "$PYTHON" >/dev/null 2>&1 || PYTHON=python3
-if [ ! -x .venv/bin/iqlsim ]; then
-    "$PYTHON" -m venv .venv
+# (Re)install when the environment is new or pyproject.toml changed since the last install.
+if [ ! -x .venv/bin/iqlsim ] || [ pyproject.toml -nt .venv/.installed ]; then
+    [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
     .venv/bin/python -m pip install --quiet --upgrade pip
     .venv/bin/python -m pip install --quiet -e ".[test]"
+    touch .venv/.installed
 fi
 out=${IQLSIM_OUT:-runs/main}
 .venv/bin/iqlsim compare --world two_walls --runs 10 --simulate --out "$out" "$@"

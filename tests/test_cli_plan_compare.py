@@ -23,6 +23,8 @@ grid: |
 
 PLAN_KEYS = {
     "world",
+    "protocol",
+    "regret",
     "algo",
     "seed",
     "state",
@@ -56,8 +58,10 @@ def small_world(tmp_path):
 @pytest.mark.parametrize("algo", ["cql", "sarsa", "nnql", "iql", "shortest", "optimal"])
 def test_plan_writes_plan_json_and_png(tmp_path, small_world, algo, capsys):
     out = tmp_path / "out"
-    assert main(["plan", "--world", str(small_world), "--algo", algo, "--seed", "4", "--out", str(out)]) == 0
+    args = ["plan", "--world", str(small_world), "--algo", algo, "--seed", "4", "--protocol", "paper"]
+    assert main([*args, "--out", str(out)]) == 0
     record = json.loads((out / "plan.json").read_text())
+    assert record["protocol"] == "paper" and record["config"]["protocol"] == "paper"
     assert PLAN_KEYS <= set(record)
     assert METRIC_KEYS <= set(record["metrics"])
     assert record["algo"] == algo and record["seed"] == 4 and record["state"] == "cell"
@@ -67,6 +71,17 @@ def test_plan_writes_plan_json_and_png(tmp_path, small_world, algo, capsys):
     image = cv2.imread(str(out / "plan.png"))
     assert image is not None and image.shape[0] < image.shape[1]  # 4 rows, 9 columns
     assert "wrote" in capsys.readouterr().out
+
+
+def test_an_unconverged_plan_says_so_and_records_its_regret(tmp_path, small_world, capsys):
+    # SARSA under the settled protocol explores uniformly and never settles (docs/planner.md).
+    out = tmp_path / "out"
+    args = ["plan", "--world", str(small_world), "--algo", "sarsa", "--max-episodes", "50"]
+    assert main([*args, "--out", str(out)]) == 0
+    record = json.loads((out / "plan.json").read_text())
+    assert record["protocol"] == "settled" and not record["converged"]
+    assert record["regret"]["optimum_return"] > 0 and record["regret"]["optimal"] is False
+    assert "did not converge in 50 episodes" in capsys.readouterr().out
 
 
 def test_plan_options_reach_the_config(tmp_path, small_world):
@@ -270,3 +285,20 @@ def test_an_out_that_is_a_file_is_refused_before_any_work(tmp_path, command, cap
     err = capsys.readouterr().err
     assert "is a file, not a folder" in err and len(err.strip().splitlines()) == 1
     assert blocker.read_text() == "not a folder"
+
+
+def test_report_redraws_a_compare_from_its_results_byte_for_byte(tmp_path, small_world, capsys):
+    first, again = tmp_path / "first", tmp_path / "again"
+    args = ["compare", "--world", str(small_world), "--algos", "cql,nnql", "--runs", "2", "--protocols", "paper"]
+    assert main([*args, "--out", str(first)]) == 0
+    assert main(["report", str(first / "results.json"), "--out", str(again)]) == 0
+    for name in ("report.md", "results.csv", "results.json"):
+        assert (again / name).read_bytes() == (first / name).read_bytes(), name
+    assert (again / "figure_5a.png").exists() and (again / "learning_curves.png").exists()
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"runs": [{"world": 1}]}')
+    capsys.readouterr()
+    assert main(["report", str(bad), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad.json" in err[0]
+    assert not (tmp_path / "x").exists()

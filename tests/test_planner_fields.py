@@ -91,12 +91,25 @@ def test_wave_activity_is_zero_where_the_goal_cannot_be_reached():
 
 def test_nnql_initial_q_table_uses_the_scaled_activity():
     world = grid_world(*TINY)
-    config = PlannerConfig(gamma=0.9, nn_scale=10.0, nn_decay=0.5)
+    config = PlannerConfig(gamma=0.9, nn_prior="free", nn_scale=10.0, nn_decay=0.5)
     model = build_model(world, config)
     q0 = initial_q_table(model, get_algorithm("nnql"))
     activity = wave_activity(model, 0.5)
     start = model.cell_index(0, 0)
     assert q0[start, 0] == pytest.approx(-1.0 + 0.9 * 10.0 * activity[1, 0])
+
+
+def test_nnqls_reward_prior_is_the_discounted_goal_reward_along_the_shortest_route():
+    # S . . G in a row: the move into G earns the goal reward and nothing after it (terminal);
+    # from a cell m moves away only the goal pays, gamma^(m-1) later.
+    model = build_model(grid_world("S..G", name="row"), PlannerConfig(gamma=0.9, goal_reward=100.0))
+    q0 = initial_q_table(model, get_algorithm("nnql"))
+    right = 2
+    for x, moves_after in ((2, 0), (1, 1), (0, 2)):
+        cell = model.cell_index(x, 0)
+        prior_next = 0.0 if moves_after == 0 else 100.0 * 0.9 ** (moves_after - 1)
+        reward = -1.0 + (100.0 if moves_after == 0 else 0.0)
+        assert q0[cell, right] == pytest.approx(reward + 0.9 * prior_next)
 
 
 @pytest.mark.parametrize("algo", ["cql", "sarsa"])

@@ -1,4 +1,5 @@
-"""The training loop: batch equals loop, determinism, convergence, SARSA versus Q-learning."""
+"""The training loop: the compiled trainer equals the plain loop, determinism, convergence,
+SARSA versus Q-learning."""
 
 import dataclasses
 
@@ -9,8 +10,17 @@ from helpers import grid_world
 from planner.config import PlannerConfig
 from planner.model import build_model
 from planner.plan import PlanRequest, plan, plan_many
-from planner.train import ConvergenceTracker, RunSpec, train_batch
-from planner.train_loop import train_one, train_one_with_q
+from planner.protocols import protocol_config
+from planner.train import (
+    DRAW_BLOCK_STEPS,
+    DRAW_CHUNK_BLOCKS,
+    START_CHUNK_EPISODES,
+    ConvergenceTracker,
+    RunSpec,
+    train_batch,
+    train_run_with_q,
+)
+from planner.train_loop import train_one_with_q
 from planner.updates import q_learning_target, sarsa_target, td_step
 from worlds import resolve_world
 
@@ -43,15 +53,111 @@ def test_q_learning_and_sarsa_targets_differ_as_the_definitions_say():
     assert td_step(2.0, 10.0, 0.25) == 4.0  # (1 - alpha) Q + alpha target
 
 
-@pytest.mark.parametrize("state", ["cell", "cell_heading"])
-@pytest.mark.parametrize("algo", ["cql", "sarsa", "nnql", "iql"])
-def test_batch_trainer_equals_the_plain_loop(algo, state):
-    config = PlannerConfig(state=state, max_episodes=60)
-    model = build_model(SMALL, config)
-    other = build_model(TRAP, dataclasses.replace(config, alpha=0.3, heuristic_tries=2))
-    batch = train_batch([RunSpec(other, "iql", 4), RunSpec(model, algo, 7), RunSpec(other, algo, 1)])
-    assert batch[1] == train_one(RunSpec(model, algo, 7))
-    assert batch[2] == train_one(RunSpec(other, algo, 1))
+ALGOS = ["cql", "sarsa", "nnql", "iql"]
+STATES = ["cell", "cell_heading"]
+
+#: Configurations the compiled trainer must follow bit for bit: every stop rule, epsilon
+#: schedule and option that changes a step. Episodes are kept short so that the plain loop
+#: (about 5000 steps/s) stays quick.
+OPTIONS = {
+    "paper": dict(protocol="paper", max_episodes=40),
+    "settled": dict(max_episodes=30, max_steps=80),
+    "return_decay_starts": dict(
+        stop_rule="return", alpha_decay=0.7, exploring_starts=0.4, max_episodes=30, max_steps=60
+    ),
+    "cut_factorial_one_try": dict(
+        epsilon_schedule="factorial", heuristic_tries=1, max_episodes=40, max_steps=12
+    ),
+    "constant_path_two_tries": dict(
+        epsilon_schedule="constant",
+        epsilon=0.3,
+        stop_rule="path",
+        convergence_window=5,
+        heuristic_tries=2,
+        alpha=0.3,
+        max_episodes=40,
+        max_steps=60,
+    ),
+}
+
+
+def _config(option: str, state: str) -> PlannerConfig:
+    values = dict(OPTIONS[option])
+    protocol = values.pop("protocol", None)
+    if protocol is not None:
+        return protocol_config(protocol, state=state, **values)
+    return PlannerConfig(state=state, **values)
+
+
+def _case(option: str, algo: str, state: str) -> RunSpec:
+    """One run per case; the world and seed vary with the case, so both worlds meet every
+    algorithm, state model and option."""
+    i = list(OPTIONS).index(option) + ALGOS.index(algo) + STATES.index(state)
+    world = (SMALL, TRAP)[i % 2]
+    return RunSpec(build_model(world, _config(option, state)), algo, seed=i + 1)
+
+
+@pytest.mark.parametrize("state", STATES)
+@pytest.mark.parametrize("algo", ALGOS)
+@pytest.mark.parametrize("option", list(OPTIONS))
+def test_compiled_trainer_equals_the_plain_loop(option, algo, state):
+    spec = _case(option, algo, state)
+    expected, expected_q = train_one_with_q(spec)
+    result, q = train_run_with_q(spec)
+    assert result == expected  # TrainResult compares every field, steps_per_episode included
+    assert result.steps_per_episode == expected.steps_per_episode
+    assert np.array_equal(q, expected_q)
+    # In a batch with other worlds, algorithms and configurations, the run is the same.
+    other = build_model(TRAP, dataclasses.replace(_config("settled", state), alpha=0.3, heuristic_tries=2))
+    batch = train_batch([RunSpec(other, "iql", 4), spec, RunSpec(other, algo, 1)])
+    assert batch[1] == expected
+
+
+def test_the_equality_cases_cover_convergence_cut_episodes_and_refills():
+    results = {
+        (option, algo, state): train_run_with_q(_case(option, algo, state))[0]
+        for option in OPTIONS
+        for algo in ALGOS
+        for state in STATES
+    }
+    assert {r.converged for r in results.values()} == {True, False}
+    assert any(r.path_cells is None for r in results.values())
+    assert any(r.total_steps > DRAW_CHUNK_BLOCKS * DRAW_BLOCK_STEPS for r in results.values())
+    cut = [r for (option, _, _), r in results.items() if option == "cut_factorial_one_try"]
+    assert any(12 in r.steps_per_episode for r in cut)
+
+
+@pytest.mark.parametrize(("algo", "state"), [("iql", "cell"), ("sarsa", "cell_heading")])
+def test_exploring_starts_over_many_episodes_equal_the_plain_loop(algo, state):
+    # More episodes than one chunk of pre-drawn starts; short episodes keep the plain loop quick.
+    config = PlannerConfig(
+        state=state,
+        exploring_starts=0.5,
+        max_episodes=START_CHUNK_EPISODES * 2 + 5,
+        max_steps=8,
+        convergence_window=10**6,
+    )
+    spec = RunSpec(build_model(TRAP, config), algo, 9)
+    expected, expected_q = train_one_with_q(spec)
+    result, q = train_run_with_q(spec)
+    assert result == expected
+    assert result.episodes_trained > START_CHUNK_EPISODES
+    assert np.array_equal(q, expected_q)
+    without = train_run_with_q(
+        RunSpec(build_model(TRAP, dataclasses.replace(config, exploring_starts=0.0)), algo, 9)
+    )[0]
+    assert without.steps_per_episode != result.steps_per_episode
+
+
+def test_worker_processes_give_the_same_results_in_order():
+    model = build_model(SMALL, PlannerConfig(max_episodes=50))
+    other = build_model(TRAP, PlannerConfig(state="cell_heading", max_episodes=30))
+    specs = [RunSpec(m, a, s) for m in (model, other) for a in ALGOS for s in (0, 1)]
+    done = []
+    parallel = train_batch(specs, on_run_done=lambda i, r: done.append((i, r)), jobs=2)
+    assert parallel == train_batch(specs)
+    assert sorted(i for i, _ in done) == list(range(len(specs)))  # called here, once per run
+    assert all(parallel[i] == r for i, r in done)
 
 
 def test_a_run_does_not_depend_on_its_batch():
@@ -73,14 +179,15 @@ def test_same_seed_same_result_and_seeds_differ():
 
 def test_sarsa_and_q_learning_learn_differently():
     model = build_model(SMALL, PlannerConfig())
-    q_run = train_one(RunSpec(model, "cql", 2))
-    s_run = train_one(RunSpec(model, "sarsa", 2))
+    q_run = train_run_with_q(RunSpec(model, "cql", 2))[0]
+    s_run = train_run_with_q(RunSpec(model, "sarsa", 2))[0]
     assert q_run.steps_per_episode != s_run.steps_per_episode
 
 
 @pytest.mark.parametrize("algo", ["cql", "sarsa", "nnql", "iql"])
-def test_every_learner_converges_to_a_goal_reaching_path(algo):
-    result = plan(SMALL, algo, 0, PlannerConfig())
+def test_every_learner_converges_to_a_goal_reaching_path_under_the_paper_protocol(algo):
+    # Under the settled protocol SARSA and IQL do not converge (tests/test_planner_protocols.py).
+    result = plan(SMALL, algo, 0, protocol_config("paper"))
     assert result.converged
     assert result.waypoints[0] == SMALL.start and result.waypoints[-1] == SMALL.goal
     assert result.episodes <= result.episodes_trained == len(result.steps_per_episode)
@@ -164,7 +271,7 @@ def test_q_learning_finds_q_star_and_sarsa_the_value_of_its_own_exploring_policy
     assert q_star[start, right] == pytest.approx(-1 + 0.9 * 99)
     assert q_random[start, right] < q_star[start, right] - 80
     for seed in (1, 2, 3):
-        _, q_learning = train_one_with_q(RunSpec(model, "cql", seed))
+        _, q_learning = train_run_with_q(RunSpec(model, "cql", seed))
         assert q_learning[start, right] == pytest.approx(q_star[start, right], rel=1e-3)
-    sarsa = np.mean([train_one_with_q(RunSpec(model, "sarsa", seed))[1][start, right] for seed in (1, 2, 3)])
+    sarsa = np.mean([train_run_with_q(RunSpec(model, "sarsa", seed))[1][start, right] for seed in (1, 2, 3)])
     assert abs(sarsa - q_random[start, right]) < 15

@@ -3,7 +3,19 @@
 import numpy as np
 import pytest
 
-from iqlsim.report import claims, csv_rows, table_1
+from iqlsim.report import (
+    PAIRWISE_CLAIMS,
+    claim_block,
+    claims,
+    claims_table,
+    csv_rows,
+    optimum_summary,
+    optimum_table,
+    report,
+    table_1,
+    verdict_matrix,
+    verdict_matrix_data,
+)
 from iqlsim.stats import claim_verdict, mean_sd
 
 
@@ -104,3 +116,293 @@ def test_csv_rows_flatten_per_wheel_physics():
     assert "physics.torque_rms_nm.total" in header and "physics.driven_path_m" not in header
     assert rows[0][header.index("physics.torque_rms_nm.right")] == 0.2
     assert rows[0][header.index("physics.failure")] == ""
+
+
+# -- every claim against every baseline -----------------------------------------------------
+
+METRICS = {  # metric -> (IQL's typical value, the gap a baseline is given)
+    "episodes": (120.0, 40.0),
+    "total_steps": (9000.0, 3000.0),
+    "turns_90": (0.5, 2.0),
+    "turns_45": (8.0, 3.0),
+    "length_cells": (20.0, 3.0),
+    "steps": (18.0, 3.0),
+    "mean_clearance_cells": (2.5, 1.0),
+    "min_clearance_cells": (1.5, 1.0),
+}
+HIGHER = {"turns_45", "length_cells", "steps", "mean_clearance_cells", "min_clearance_cells"}
+
+
+def full_run(algo, seed, values, protocol=None, world="two_walls", state="cell", regret=None):
+    metrics = {key: values[key] for key in METRICS if key not in ("episodes", "total_steps")}
+    metrics.update(turns_135=0, turns_180=0, near_obstacle_cells=0, cost=values["length_cells"])
+    run = {
+        "world": world,
+        "algo": algo,
+        "state": state,
+        "seed": seed,
+        "converged": True,
+        "episodes": values["episodes"],
+        "episodes_trained": values["episodes"] + 10,
+        "total_steps": values["total_steps"],
+        "steps_per_episode": [20, 30, 25],
+        "metrics": metrics,
+        "gaps": None,
+        "config": {"convergence_window": 10, "max_episodes": 2000},
+        "regret": regret,
+    }
+    if protocol is not None:
+        run["protocol"] = protocol
+    return run
+
+
+def iql_values(n=12, seed=0):
+    rng = np.random.default_rng(seed)
+    return [{k: v + 0.05 * v * rng.normal() for k, (v, _) in METRICS.items()} for _ in range(n)]
+
+
+def baseline_values(iql, how):
+    """'worse': IQL wins every claim by the gap; 'same': the same values; 'better': IQL loses."""
+    if how == "same":
+        return [dict(v) for v in iql[::-1]]
+    sign = 1.0 if how == "worse" else -1.0
+    return [{k: x + (-sign if k in HIGHER else sign) * METRICS[k][1] for k, x in v.items()} for v in iql]
+
+
+def synthetic_runs(baselines, protocol=None, world="two_walls", state="cell", skip=()):
+    """IQL plus each baseline (algo -> 'worse' | 'same' | 'better')."""
+    iql = iql_values()
+    runs = [full_run("iql", s, v, protocol, world, state) for s, v in enumerate(iql)]
+    for algo, how in baselines.items():
+        runs += [
+            full_run(algo, s, v, protocol, world, state) for s, v in enumerate(baseline_values(iql, how))
+        ]
+    return runs
+
+
+def table_rows(table):
+    """claim label -> cells of the claims table (the ratio table after it is left out)."""
+    rows = {}
+    for line in table.split("\n\n")[0].splitlines()[2:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        rows[cells[0].split(" (last column")[0]] = cells[1:]
+    return rows
+
+
+def test_every_claim_row_gets_its_known_verdict_against_each_baseline():
+    runs = synthetic_runs({"cql": "worse", "nnql": "same", "sarsa": "better"})
+    block = claim_block(runs, "paper", "two_walls", "cell", ["cql", "nnql", "sarsa", "iql"])
+    assert block.family_size == len(PAIRWISE_CLAIMS) * 3
+    rows = table_rows(claims_table(block))
+    assert set(rows) == {c.label for c in PAIRWISE_CLAIMS}
+    for label, cells in rows.items():
+        assert cells[0].startswith("**held**"), label  # vs CQL
+        assert cells[1].startswith("**not shown**"), label  # vs NNQL
+        assert cells[2].startswith("**opposite**"), label  # vs SARSA
+        assert cells[3] == "**opposite**", label  # against every baseline
+
+
+@pytest.mark.parametrize(
+    "baselines, every",
+    [
+        ({"cql": "worse", "nnql": "worse", "sarsa": "worse"}, "held"),
+        ({"cql": "worse", "nnql": "same", "sarsa": "worse"}, "not shown"),
+        ({"cql": "worse", "nnql": "worse", "sarsa": "better"}, "opposite"),
+        ({"cql": "worse"}, "held"),
+    ],
+)
+def test_fewest_and_most_turns_are_the_conjunction_over_baselines(baselines, every):
+    runs = synthetic_runs(baselines)
+    algos = [*baselines, "iql"]
+    data = verdict_matrix_data(runs, algos)
+    rows = {(r["claim"], r["baseline"]): r for r in data["rows"]}
+    for key in ("fewest_turns_90", "most_turns_45"):
+        assert rows[(key, "every")]["verdicts"] == [every]
+    label = rows[("fewest_turns_90", "every")]["label"]
+    assert label.endswith("four") == (len(baselines) == 3)
+
+
+def test_one_run_a_side_is_untestable_and_outside_the_family():
+    runs = synthetic_runs({"cql": "worse", "sarsa": "worse"})
+    runs = [r for r in runs if r["algo"] != "sarsa" or r["seed"] == 0]
+    block = claim_block(runs, "paper", "two_walls", "cell", ["cql", "sarsa", "iql"])
+    assert block.family_size == len(PAIRWISE_CLAIMS)
+    rows = table_rows(claims_table(block))
+    assert all(cells[1].startswith("untestable") for cells in rows.values())
+    assert all(cells[2] == "**untestable**" for cells in rows.values())
+
+
+def ratio_rows(table):
+    return {
+        line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")[1:]]
+        for line in table.split("\n\n")[1].splitlines()[2:]
+    }
+
+
+def test_ratio_rows_report_the_paper_figure_inside_or_not():
+    iql = [
+        {**v, "episodes": e, "turns_90": t} for v, e, t in zip(iql_values(), [75.0, 85.0] * 6, [0.0, 1.0] * 6)
+    ]
+    cql = [
+        {**v, "episodes": e, "turns_90": t}
+        for v, e, t in zip(iql_values(), [95.0, 105.0] * 6, [3.0, 5.0] * 6)
+    ]
+    runs = [full_run("iql", s, v) for s, v in enumerate(iql)] + [
+        full_run("cql", s, v) for s, v in enumerate(cql)
+    ]
+    block = claim_block(runs, "paper", "two_walls", "cell", ["cql", "iql"])
+    assert block.ratios["episodes_ratio"].value == pytest.approx(0.8)
+    assert block.ratios["turns_90_ratio"].value == pytest.approx(0.125)
+    rows = ratio_rows(claims_table(block))
+    assert rows["episodes IQL/CQL"][0].startswith("0.800 [")
+    assert rows["episodes IQL/CQL"][2] == "yes"  # 0.803 lies inside
+    assert rows["90° turns IQL/CQL"][2] == "no"  # 0.5 does not
+    assert len(rows["episodes IQL/CQL"]) == 5  # two_walls is a paper world: Table 1's ratio too
+
+
+def test_ratio_with_cql_never_turning_is_undefined():
+    runs = synthetic_runs({"cql": "worse"})
+    for r in runs:
+        if r["algo"] == "cql":
+            r["metrics"]["turns_90"] = 0
+    block = claim_block(runs, "paper", "mixed_obstacles_x", "cell", ["cql", "iql"])
+    assert block.ratios["turns_90_ratio"] is None  # no runs on that world
+    block = claim_block(runs, "paper", "two_walls", "cell", ["cql", "iql"])
+    row = ratio_rows(claims_table(block))["90° turns IQL/CQL"]
+    assert row[0].startswith("undefined") and row[2] == "undefined"
+
+
+def test_matrix_shows_which_claims_hold_under_every_protocol():
+    paper = synthetic_runs({"cql": "worse"}, protocol="paper")
+    constant = synthetic_runs({"cql": "worse"}, protocol="constant")
+    for r in constant:  # under 'constant' CQL needs as many episodes as IQL
+        if r["algo"] == "cql":
+            r["episodes"] = next(
+                i["episodes"] for i in constant if i["algo"] == "iql" and i["seed"] == r["seed"]
+            )
+    runs = paper + constant
+    data = verdict_matrix_data(runs, ["cql", "iql"])
+    assert data["columns"] == [
+        {"protocol": "paper", "world": "two_walls", "state": "cell"},
+        {"protocol": "constant", "world": "two_walls", "state": "cell"},
+    ]
+    rows = {(r["claim"], r["baseline"]): r for r in data["rows"]}
+    assert rows[("fewer_episodes", "cql")]["verdicts"] == ["held", "not shown"]
+    assert rows[("fewer_episodes", "cql")]["holds_under_every_protocol"] == []
+    assert rows[("fewer_turns_90", "cql")]["holds_everywhere"]
+    markdown = verdict_matrix(runs, ["cql", "iql"]).splitlines()
+    assert "two_walls · cell · constant" in markdown[0] and "holds under every protocol" in markdown[0]
+    episodes = next(line for line in markdown if line.startswith("| fewer episodes vs CQL |"))
+    assert episodes.endswith("| held | not shown | no |")
+    turns = next(line for line in markdown if line.startswith("| fewer 90° turns vs CQL |"))
+    assert turns.endswith("| held | held | **yes** (every world and state) |")
+
+
+def test_missing_protocol_counts_as_paper():
+    runs = synthetic_runs({"cql": "worse"})
+    assert "protocol" not in runs[0]
+    assert [c["protocol"] for c in verdict_matrix_data(runs, ["cql", "iql"])["columns"]] == ["paper"]
+
+
+# -- the own optimum ---------------------------------------------------------------------------
+
+
+def regret(relative, optimal=False, markov=True, optimum=-10.0):
+    if relative is None:
+        return {
+            "optimum_return": optimum,
+            "path_return": None,
+            "regret": None,
+            "relative_regret": None,
+            "optimal": False,
+            "markov": markov,
+        }
+    return {
+        "optimum_return": optimum,
+        "path_return": optimum - relative * 10.0,
+        "regret": relative * 10.0,
+        "relative_regret": relative,
+        "optimal": optimal,
+        "markov": markov,
+    }
+
+
+def test_optimum_summary_counts_near_optimal_and_failed_paths():
+    values = iql_values(4)
+    runs = [
+        full_run("iql", 0, values[0], regret=regret(0.0, optimal=True, markov=False)),
+        full_run("iql", 1, values[1], regret=regret(0.005, markov=False)),
+        full_run("iql", 2, values[2], regret=regret(0.02, markov=False)),
+        full_run("iql", 3, values[3], regret=regret(None, markov=False)),  # greedy path fails
+        full_run("cql", 0, values[0], protocol="settled", regret=regret(0.01)),
+        full_run("optimal", 0, values[0]),  # an exact reference: no regret
+    ]
+    runs[2]["converged"] = False
+    iql, cql = optimum_summary(runs)
+    assert (iql["protocol"], iql["algo"], iql["runs"], iql["converged"], iql["reached_goal"]) == (
+        "paper",
+        "iql",
+        4,
+        3,
+        3,
+    )
+    assert (iql["within_1pct"], iql["within_1pct_fraction"]) == (2, 0.5)
+    assert (iql["optimal"], iql["optimal_fraction"]) == (1, 0.25)
+    assert iql["mean_regret"] == pytest.approx((0.0 + 0.05 + 0.2) / 3)
+    assert iql["mean_relative_regret"] == pytest.approx(0.025 / 3)
+    assert not iql["markov"] and "not Markov" in iql["note"]
+    assert (cql["protocol"], cql["within_1pct"], cql["optimal"], cql["markov"], cql["note"]) == (
+        "settled",
+        1,
+        0,
+        True,
+        "",
+    )
+    table = optimum_table(runs)
+    assert "| paper | IQL (two_walls, cell) | 4 | 3/4 | 3/4 | 2/4 (50%) | 1/4 (25%) |" in table
+    assert "| IQL |" not in table  # the compare test counts Table 1's IQL rows
+
+
+def test_optimum_summary_of_only_failed_paths_has_no_means():
+    (row,) = optimum_summary([full_run("sarsa", 0, iql_values(1)[0], regret=regret(None))])
+    assert row["within_1pct"] == 0 and row["mean_regret"] is None and row["mean_relative_regret"] is None
+    assert "| n/a | n/a |" in optimum_table([full_run("sarsa", 0, iql_values(1)[0], regret=regret(None))])
+
+
+# -- the whole report --------------------------------------------------------------------------
+
+
+def test_report_of_one_protocol_keeps_table_1_and_adds_every_section():
+    runs = synthetic_runs({"cql": "worse", "sarsa": "worse"})
+    runs[0]["regret"] = regret(0.0, optimal=True)
+    text = report(
+        runs, [("two_walls", "")], ["cell"], ["cql", "sarsa", "iql"], "iqlsim compare", figure_5=True
+    )
+    assert text.count("| IQL |") == 1 and "175.8" in text and "Claims" in text
+    assert "Holm–Bonferroni over the 16 verdicts of this table" in text
+    assert "## Robustness" in text and "## Own optimum" in text and "figure_5a.png" in text
+    assert "Protocol `" not in text  # no protocol in the headings with one protocol
+    assert text == report(
+        runs, [("two_walls", "")], ["cell"], ["cql", "sarsa", "iql"], "iqlsim compare", figure_5=True
+    )
+
+
+def test_report_groups_several_protocols():
+    runs = synthetic_runs({"cql": "worse"}, protocol="paper") + synthetic_runs(
+        {"cql": "same"}, protocol="constant"
+    )
+    text = report(runs, [("two_walls", "")], ["cell"], ["cql", "iql"], "iqlsim compare")
+    assert text.count("| IQL |") == 2
+    assert "## Protocol `paper`: cell states" in text and "## Protocol `constant`: cell states" in text
+    assert "### two_walls (protocol `constant`)" in text
+    assert "## Own optimum" not in text and "figure_5a.png" not in text
+    only = report(runs, [("two_walls", "")], ["cell"], ["cql", "iql"], "x", protocols=["constant"])
+    assert only.count("| IQL |") == 1 and "`paper`" not in only
+
+
+def test_claims_table_without_iql_or_baselines_says_why():
+    runs = [r for r in synthetic_runs({"cql": "worse"}) if r["algo"] == "cql"]
+    assert "no converged IQL run" in claims_table(
+        claim_block(runs, "paper", "two_walls", "cell", ["cql", "iql"])
+    )
+    assert "run at least one" in claims_table(claim_block(runs, "paper", "two_walls", "cell", ["iql"]))

@@ -10,6 +10,7 @@ import pytest
 from iqlsim.cli import main
 from planner.config import PlannerConfig
 from planner.plan import PlanRequest, plan_many
+from planner.protocols import protocol_config
 from worlds import load_world
 
 MAPS = Path(__file__).parent / "fixtures" / "maps"
@@ -42,9 +43,13 @@ def test_the_references_plan_on_every_shared_map(imported):
         assert result.metrics["length_cells"] > 0
 
 
-@pytest.mark.parametrize("algo", ["cql", "sarsa", "nnql", "iql"])
-def test_every_learner_converges_on_the_small_shared_maps(imported, algo):
-    config = PlannerConfig()
+@pytest.mark.parametrize(
+    ("algo", "protocol"),
+    # SARSA and IQL never settle under the default protocol (docs/planner.md): the paper's.
+    [("cql", "settled"), ("nnql", "settled"), ("sarsa", "paper"), ("iql", "paper")],
+)
+def test_every_learner_converges_on_the_small_shared_maps(imported, algo, protocol):
+    config = protocol_config(protocol)
     requests = [PlanRequest(imported[name], algo, 0, config) for name in sorted(SMALL)]
     for request, result in zip(requests, plan_many(requests)):
         assert result.converged, request.world.name

@@ -156,6 +156,15 @@ def load_world_checked(path: str | Path) -> tuple[World, list[Problem]]:
     return parse_world_checked(_read_world_text(path), str(path))
 
 
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
+def safe_name(text: str) -> str:
+    """``text`` made a plain name: other characters become '_', at most 64, never empty."""
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", text).replace("..", "_")[:64].lstrip("._-")
+    return name or "world"
+
+
 def bundled_world_names() -> list[str]:
     """Names of the worlds shipped in this package."""
     return sorted(p.name[:-5] for p in resources.files("worlds").iterdir() if p.name.endswith(".yaml"))
@@ -370,8 +379,30 @@ class _Parser:
             return None
         return (x, y)
 
+    def _name(self, data, nodes) -> str:
+        """The world's name: it becomes part of output file names, so it must be a plain word
+        (letters, digits, '_', '-', '.'; at most 64; no '..'). A name taken from the file name
+        is made one; a written one that is not is an error."""
+        written = data.get("name")
+        if written is None:
+            return safe_name(Path(self.path).stem)
+        name = self._string(data, nodes, "name", "world")
+        if not isinstance(written, str):
+            return name
+        if not NAME_PATTERN.fullmatch(name) or ".." in name:
+            line, col = _mark(nodes.get("name"))
+            shown = name if len(name) <= 40 else name[:40] + "..."
+            self.add(
+                line,
+                col,
+                f"'name' {shown!r} is not a plain name (it names output files)",
+                f"use up to 64 letters, digits, '_', '-' or '.', for example {safe_name(name)!r}",
+            )
+            return safe_name(name)
+        return name
+
     def _build(self, data, nodes) -> World:
-        name = self._string(data, nodes, "name", Path(self.path).stem or "world")
+        name = self._name(data, nodes)
         description = self._string(data, nodes, "description", "")
         cell_size = self._cell_size(data, nodes)
         metadata = data.get("metadata") or {}

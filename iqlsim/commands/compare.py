@@ -23,10 +23,11 @@ from iqlsim.io import (
 )
 from iqlsim.options import add_options, from_args, seed
 from iqlsim.physics import driven_paths_figure, median_run_snapshot, physics_report_section, simulate_runs
-from iqlsim.plots import learning_curves_figure
-from iqlsim.report import csv_rows, report
-from planner.config import ALGORITHMS, REFERENCES, STATE_MODELS
+from iqlsim.plots import figure_5a, figure_5b, learning_curves_figure
+from iqlsim.report import FIGURE_5A_FILE, FIGURE_5B_FILE, csv_rows, report
+from planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError
 from planner.plan import PlanRequest, plan_many
+from planner.protocols import PROTOCOLS, parse_protocol
 from sim.config import SimConfig
 from worlds import resolve_world
 
@@ -45,6 +46,20 @@ def _split(text: str, option: str, allowed: tuple[str, ...]) -> list[str]:
     return items
 
 
+def _protocols(text: str) -> list[str]:
+    items = [item.strip() for item in text.split(",") if item.strip()]
+    if not items:
+        raise UsageError("--protocols is empty: give a comma-separated list such as settled,paper")
+    for item in items:
+        try:
+            parse_protocol(item)
+        except ConfigError as error:
+            raise UsageError(f"--protocols: {error}") from None
+    if len(set(items)) != len(items):
+        raise UsageError(f"--protocols names a protocol twice: {text}")
+    return items
+
+
 def run(args: argparse.Namespace) -> int:
     out = check_out_dir(args.out)
     algos = _split(args.algos, "--algos", ALGORITHMS)
@@ -57,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(
             f"--world names two worlds called the same ({', '.join(names)}): give each world once"
         )
-    base = planner_config_from_args(args, exclude=("state",))
+    protocols = _protocols(args.protocols)
+    bases = {p: planner_config_from_args(args, exclude=("state",), protocol=p) for p in protocols}
     if args.jobs < 1:
         raise UsageError(f"--jobs {args.jobs}: give at least 1 worker process")
     sim_config = None
@@ -66,8 +82,8 @@ def run(args: argparse.Namespace) -> int:
         for world in worlds:  # checked now, before any training time is spent
             sim_config.validate(world.cell_size_m)
     requests = []
-    for state in states:
-        config = dataclasses.replace(base, state=state).validate()
+    for protocol, state in [(p, s) for p in protocols for s in states]:
+        config = dataclasses.replace(bases[protocol], state=state).validate()
         for world in worlds:
             for algo in [*algos, *REFERENCES]:
                 seeds = [args.seed] if algo in REFERENCES else range(args.seed, args.seed + args.runs)
@@ -76,26 +92,16 @@ def run(args: argparse.Namespace) -> int:
     with tqdm(
         total=n_learners, desc="training", unit="run", disable=not args.progress, file=sys.stderr
     ) as bar:
-        results = plan_many(requests, on_run_done=lambda _i, _r: bar.update(1))
+        results = plan_many(requests, on_run_done=lambda _i, _r: bar.update(1), jobs=args.jobs)
     runs = [result.to_dict() for result in results]
     pictures: dict[str, object] = {}
     sections: list[str] = []
     if sim_config is not None:
-        sections, pictures = _simulate(runs, worlds, states, algos, sim_config, args)
+        sections, pictures = _simulate(runs, worlds, states, algos, protocols, sim_config, args)
 
     command = "iqlsim " + " ".join(shlex.quote(a) for a in args.argv)
-    text = report(runs, [(w.name, w.description) for w in worlds], states, algos, command, sections)
-    header, rows = csv_rows(runs)
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(header)
-    writer.writerows(rows)
-    write_json_atomic(out / "results.json", {"runs": runs})
-    write_text_atomic(out / "results.csv", buffer.getvalue())
-    write_figure_atomic(out / "learning_curves.png", learning_curves_figure(runs, names, states, algos))
-    for name, image in pictures.items():
-        write_png_atomic(out / name, image)
-    write_text_atomic(out / "report.md", text)
+    world_pairs = [(w.name, w.description) for w in worlds]
+    write_report_files(out, runs, world_pairs, states, algos, protocols, command, sections, pictures)
     simulated = " simulated," if sim_config is not None else ""
     print(
         f"wrote {out / 'report.md'}, results.json, results.csv and figures ({n_learners} runs,{simulated} "
@@ -104,29 +110,60 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate(runs, worlds, states, algos, sim_config, args):
+def write_report_files(out, runs, world_pairs, states, algos, protocols, command, sections, pictures) -> None:
+    """results.json (with the command that made it), results.csv, the figures and report.md
+    (written last, so a report never describes files that are not there yet)."""
+    names = [name for name, _ in world_pairs]
+    text = report(runs, world_pairs, states, algos, command, sections, protocols=protocols, figure_5=True)
+    header, rows = csv_rows(runs)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    write_json_atomic(out / "results.json", {"command": command, "runs": runs})
+    write_text_atomic(out / "results.csv", buffer.getvalue())
+    write_figure_atomic(out / "learning_curves.png", learning_curves_figure(runs, names, states, algos))
+    write_figure_atomic(out / FIGURE_5A_FILE, figure_5a(runs, names, states, algos))
+    write_figure_atomic(out / FIGURE_5B_FILE, figure_5b(runs, names, states, algos))
+    for name, image in pictures.items():
+        write_png_atomic(out / name, image)
+    write_text_atomic(out / "report.md", text)
+
+
+def _simulate(runs, worlds, states, algos, protocols, sim_config, args):
     """Drive every run's plan in pybullet; store ``run["physics"]``; the report section and the
-    pictures (the median run of each planner, and all driven paths of each world)."""
+    pictures (the median run of each planner, and all driven paths of each world), per protocol."""
     world_by_name = {w.name: w for w in worlds}
     physics = simulate_runs(world_by_name, runs, sim_config, jobs=args.jobs, progress=args.progress)
     for run, measured in zip(runs, physics, strict=True):
         run["physics"] = measured
     pictures = {}
+    sections = []
     lines = ["## Snapshots", ""]
-    for state in states:
-        for world in worlds:
-            group = [r for r in runs if r["world"] == world.name and r["state"] == state]
-            name = f"driven_paths_{world.name}_{state}.png"
-            pictures[name] = driven_paths_figure(world, group)
-            lines += [f"![all driven paths, {world.name}, {state}]({name})", ""]
-            for algo in [*algos, *REFERENCES]:
-                mine = [r for r in group if r["algo"] == algo]
-                if not any(r["physics"].get("time_s") is not None for r in mine):
-                    continue
-                name = f"snapshot_{world.name}_{state}_{algo}.png"
-                pictures[name] = median_run_snapshot(world, mine, sim_config)
-                lines += [f"![{algo}, median run, {world.name}, {state}]({name})", ""]
-    return [physics_report_section(runs), "\n".join(lines)], pictures
+    several = len(protocols) > 1
+    for protocol in protocols:
+        mine_protocol = [r for r in runs if r["protocol"] == protocol]
+        section = physics_report_section(mine_protocol)
+        if several:
+            section = section.replace(
+                "## Physics check (pybullet)", f"## Physics check (pybullet), protocol `{protocol}`", 1
+            )
+        sections.append(section)
+        tag = f"{protocol.replace('@', '_w')}_" if several else ""
+        for state in states:
+            for world in worlds:
+                group = [r for r in mine_protocol if r["world"] == world.name and r["state"] == state]
+                name = f"driven_paths_{tag}{world.name}_{state}.png"
+                pictures[name] = driven_paths_figure(world, group)
+                lines += [f"![all driven paths, {world.name}, {state}]({name})", ""]
+                for algo in [*algos, *REFERENCES]:
+                    mine = [r for r in group if r["algo"] == algo]
+                    if not any(r["physics"].get("time_s") is not None for r in mine):
+                        continue
+                    name = f"snapshot_{tag}{world.name}_{state}_{algo}.png"
+                    pictures[name] = median_run_snapshot(world, mine, sim_config)
+                    lines += [f"![{algo}, median run, {world.name}, {state}]({name})", ""]
+    return [*sections, "\n".join(lines)], pictures
 
 
 def register(subparsers) -> None:
@@ -157,6 +194,12 @@ def register(subparsers) -> None:
         "--state", default="cell", help="comma-separated state models: cell, cell_heading (default: cell)"
     )
     parser.add_argument(
+        "--protocols",
+        default="settled",
+        help=f"comma-separated training protocols ({', '.join(PROTOCOLS)}; NAME@K sets the window K), "
+        "each a whole table (default: settled)",
+    )
+    parser.add_argument(
         "--simulate",
         action="store_true",
         help="also drive every run's plan in pybullet and add the measured torque and clearance",
@@ -165,8 +208,9 @@ def register(subparsers) -> None:
         "--jobs",
         type=int,
         default=os.cpu_count() or 1,
-        help="worker processes for --simulate, each with its own physics client (default: all cores)",
+        help="worker processes for training and for --simulate (each with its own physics client); results do "
+        "not depend on it (default: all cores)",
     )
-    add_plan_options(parser, exclude=("state",))
+    add_plan_options(parser, exclude=("state", "protocol"))
     add_options(parser, SimConfig)
     parser.set_defaults(func=run)

@@ -10,6 +10,7 @@ from iqlsim.io import check_out_dir, write_json_atomic, write_png_atomic
 from iqlsim.options import add_options, from_args, seed
 from planner.config import REFERENCES, PlannerConfig
 from planner.plan import ALL_ALGOS, PlanResult, plan
+from planner.protocols import protocol_config
 from worlds import World, resolve_world
 from worlds.render import render_world
 
@@ -19,8 +20,14 @@ def add_plan_options(parser: argparse.ArgumentParser, exclude: tuple[str, ...] =
     add_options(parser, PlannerConfig, exclude=exclude)
 
 
-def planner_config_from_args(args: argparse.Namespace, exclude: tuple[str, ...] = ()) -> PlannerConfig:
-    return from_args(PlannerConfig, args, exclude=exclude).validate()
+def planner_config_from_args(
+    args: argparse.Namespace, exclude: tuple[str, ...] = (), protocol: str | None = None
+) -> PlannerConfig:
+    """The configuration the options give: the protocol's preset (``--protocol``, or ``protocol``
+    when the command chooses it), then every option given explicitly on top."""
+    spec = protocol or getattr(args, "protocol", None) or PlannerConfig().protocol
+    base = protocol_config(spec)
+    return from_args(PlannerConfig, args, base=base, exclude=(*exclude, "protocol")).validate()
 
 
 def plan_image(world: World, result: PlanResult):
@@ -39,7 +46,10 @@ def plan_to_dir(world: World, algo: str, seed: int, config: PlannerConfig, out_d
 
 def describe(record: dict[str, Any]) -> str:
     metrics = record["metrics"]
-    head = f"{record['algo']} on {record['world']} (seed {record['seed']}, {record['state']} states): "
+    head = (
+        f"{record['algo']} on {record['world']} (seed {record['seed']}, {record['state']} states, "
+        f"protocol {record.get('protocol', 'paper')}): "
+    )
     if record["algo"] in REFERENCES:
         head += "exact Dijkstra reference; "
     elif not record["converged"]:
@@ -48,11 +58,22 @@ def describe(record: dict[str, Any]) -> str:
         head += f"converged at episode {record['episodes']} ({record['total_steps']} steps); "
     if metrics is None:
         return head + "the greedy path does not reach the goal"
-    return head + (
-        f"path {metrics['steps']} moves, length {metrics['length_cells']:.2f} cells, "
-        f"{metrics['turns_90']} x 90 and {metrics['turns_45']} x 45 degree turns, "
-        f"min clearance {metrics['min_clearance_cells']:.2f} cells"
+    text = head + (
+        f"path {metrics['steps']} moves, length {metrics['length_cells']:.2f} cells, turns "
+        f"{metrics['turns_45']} x 45, {metrics['turns_90']} x 90, {metrics['turns_135']} x 135, "
+        f"{metrics['turns_180']} x 180 degrees, min clearance {metrics['min_clearance_cells']:.2f} cells"
     )
+    regret = record.get("regret")
+    if regret and regret.get("regret") is not None:
+        verdict = "optimal" if regret["optimal"] else f"{100 * regret['relative_regret']:.1f}% below it"
+        reference = (
+            "" if regret["markov"] else ", the (cell, heading) optimum: the reward is not Markov in the cell"
+        )
+        text += (
+            f"; return {regret['path_return']:.2f} against its own optimum's {regret['optimum_return']:.2f} "
+            f"({verdict}{reference})"
+        )
+    return text
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,458 @@
+"""The training of one run as compiled code: :mod:`planner.train_loop` step for step, in numba.
+
+Plain functions over arrays (numba ``@njit(cache=True)``), no objects inside. Everything random is
+drawn in Python from the run's own generators and handed in as arrays: the per-step uniforms
+(``draws`` [rows, n_uniforms]) and the start state of each episode (``starts``). :func:`train_run`
+consumes them in the order the plain loop does, and returns to its caller when one runs out;
+the caller refills it and calls again. What must survive such a return (the episode under way,
+a pending SARSA transition, the convergence tracker) lives in the one-record array ``carry``
+(:data:`CARRY`), so a run split over any number of calls is the run made in one.
+
+The plain loop is the specification; ``tests/test_planner_train.py`` holds the two equal bit for
+bit. That is why every transcendental here is the scalar libm one (``math.exp``, ``math.pow``),
+as in the plain loop, and why the arithmetic keeps the plain loop's order of operations.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# How the kernel is compiled. It allocates nothing, so it runs without numba's reference
+# counting (``_nrt=False``): with it, every array handed from one function to another costs
+# atomic counter updates, about half of a step's time. The helpers are inlined into
+# train_run for the same reason, and ``error_model="numpy"`` spares the division-by-zero
+# checks (no divisor here can be zero: tau > 0, n^decay >= 1).
+_compiled = njit(cache=True, _nrt=False, error_model="numpy")
+_inlined = njit(cache=True, _nrt=False, error_model="numpy", inline="always")
+
+N_ACTIONS = 8
+N_HEADINGS = N_ACTIONS + 1  # planner.model: full state = cell * 9 + heading
+# Columns of a step's uniforms (planner.selection): explore?, exploit, uniform/fallback, tries.
+U_EXPLORE, U_EXPLOIT, U_UNIFORM, U_TRIES = 0, 1, 2, 3
+N_HEURISTIC = 3  # Alg. 1 offers three actions towards the goal
+
+#: What :func:`train_run` returns: the run is finished, or which pre-drawn array ran out.
+DONE, NEED_DRAWS, NEED_STARTS = 0, 1, 2
+
+#: ``stop_rule`` codes, in the order of PlannerConfig's choices.
+STOP_RULES = ("path", "path_values", "return")
+RULE_PATH, RULE_PATH_VALUES, RULE_RETURN = 0, 1, 2
+
+#: The state of a run between two calls of :func:`train_run` (one record).
+CARRY = np.dtype(
+    [
+        ("episode", np.int64),  # 1-based episode under way
+        ("state", np.int64),  # full state; -1 before the episode has drawn its start
+        ("steps", np.int64),  # moves made in this episode
+        ("total_steps", np.int64),
+        ("draw_row", np.int64),  # next unused row of ``draws``
+        ("start_row", np.int64),  # next unused entry of ``starts``
+        ("pending", np.bool_),  # SARSA: a transition waiting for its next action
+        ("pending_obs", np.int64),
+        ("pending_action", np.int64),
+        ("pending_reward", np.float64),
+        # The convergence tracker (planner.train.ConvergenceTracker).
+        ("count", np.int64),
+        ("since_episode", np.int64),
+        ("tracked_length", np.int64),  # cells of the tracked path in ``tracked``, -1 for none
+        ("has_reference", np.bool_),
+        ("reference_return", np.float64),
+        # The outcome, once DONE.
+        ("converged", np.bool_),
+        ("path_length", np.int64),  # full states of the last greedy path in ``path``, -1 for none
+    ],
+    align=True,
+)
+
+
+def new_carry() -> np.ndarray:
+    """The carry of a run that has not started: episode 1, its start not drawn yet."""
+    carry = np.zeros(1, dtype=CARRY)
+    carry["episode"] = 1
+    carry["state"] = -1
+    carry["tracked_length"] = -1
+    carry["path_length"] = -1
+    return carry
+
+
+@_inlined
+def nth_true(mask, row, u):
+    """The index of a uniformly chosen True entry of ``mask[row]`` (0 if there is none, as
+    numpy's argmax of an all-False row)."""
+    count = 0
+    for a in range(mask.shape[1]):
+        count += mask[row, a]
+    rank = math.floor(u * count)
+    seen = 0
+    for a in range(mask.shape[1]):
+        seen += mask[row, a]
+        if seen > rank:
+            return a
+    return 0
+
+
+# For an 8-bit set of actions: its lowest member, and its size.
+LOWEST_ACTION = np.array(
+    [(m & -m).bit_length() - 1 if m else 0 for m in range(1 << N_ACTIONS)], dtype=np.int64
+)
+SET_SIZE = np.array([bin(m).count("1") for m in range(1 << N_ACTIONS)], dtype=np.int64)
+
+
+@_inlined
+def greedy_random_ties(q, obs, u):
+    """argmax of ``q[obs]``, a tie broken uniformly with ``u``: the ``floor(u * ties)``-th of
+    the tied actions in order (planner.selection.greedy_random_ties). The ties are kept as a
+    bit set, which spares the usual case of one best action the draw and the branches."""
+    best = q[obs, 0]
+    for a in range(1, N_ACTIONS):
+        best = max(best, q[obs, a])
+    ties = 0
+    for a in range(N_ACTIONS):
+        ties |= (q[obs, a] == best) << a
+    if ties & (ties - 1) != 0:  # floor(u * 1) is 0 for u < 1: one best action needs no rank
+        for _ in range(math.floor(u * SET_SIZE[ties])):
+            ties &= ties - 1  # drop the lowest tied action
+    return LOWEST_ACTION[ties]
+
+
+@_inlined
+def sample_boltzmann(q, obs, tau, u, cumulative):
+    """Eq. 4: one action drawn from exp(Q(s, a) / tau) by inverting the cumulative weights with
+    ``u`` (``cumulative`` [8] is scratch space)."""
+    best = q[obs, 0]
+    for a in range(1, N_ACTIONS):
+        best = max(best, q[obs, a])
+    total = 0.0
+    for a in range(N_ACTIONS):
+        total += math.exp((q[obs, a] - best) / tau)
+        cumulative[a] = total
+    threshold = u * total
+    below = 0
+    for a in range(N_ACTIONS):
+        below += cumulative[a] <= threshold
+    return min(below, N_ACTIONS - 1)
+
+
+@_inlined
+def improved_random_exploration(heuristic, legal, cell, draws, row, tries):
+    """Alg. 2: the first of ``tries`` heuristic (Alg. 1) draws that moves the robot, else a
+    uniform legal move (Alg. 2's "draw from all eight until it moves")."""
+    for t in range(tries):
+        index = min(math.floor(draws[row, U_TRIES + t] * N_HEURISTIC), N_HEURISTIC - 1)
+        action = heuristic[cell, index]
+        if legal[cell, action]:
+            return action
+    return nth_true(legal, cell, draws[row, U_UNIFORM])
+
+
+@_inlined
+def select_action(q, obs, draws, row, epsilon, tau, improved, heuristic, legal, cell, tries, cumulative):
+    """Alg. 3 (``improved``) or epsilon-greedy, as :func:`planner.selection.select_actions`,
+    with the uniforms ``draws[row]``."""
+    if draws[row, U_EXPLORE] < epsilon:
+        if improved:
+            return improved_random_exploration(heuristic, legal, cell, draws, row, tries)
+        return min(math.floor(draws[row, U_UNIFORM] * N_ACTIONS), N_ACTIONS - 1)
+    if improved:
+        return sample_boltzmann(q, obs, tau, draws[row, U_EXPLOIT], cumulative)
+    return greedy_random_ties(q, obs, draws[row, U_EXPLOIT])
+
+
+@_inlined
+def greedy_full_path(q, obs_of_full, next_full, is_goal, start, path, visited):
+    """The greedy path from ``start`` (ties to the lowest action) into ``path``; its length, or
+    -1 if it collides or revisits a state (:func:`planner.train.greedy_full_path`).
+    ``visited`` [n_full] must be all False, and is left so."""
+    path[0] = start
+    visited[start] = True
+    length = 1
+    reached = True
+    full = start
+    while not is_goal[full]:
+        obs = obs_of_full[full]
+        action = 0
+        for a in range(1, N_ACTIONS):
+            if q[obs, a] > q[obs, action]:
+                action = a
+        full = next_full[full, action]
+        if visited[full]:
+            reached = False
+            break
+        visited[full] = True
+        path[length] = full
+        length += 1
+    for i in range(length):
+        visited[path[i]] = False
+    return length if reached else -1
+
+
+@_inlined
+def discounted_return(reward, next_full, path, length, gamma):
+    """sum_t gamma^t r_t along ``path[:length]`` (:func:`planner.train.discounted_return`)."""
+    total = 0.0
+    discount = 1.0
+    for i in range(length - 1):
+        here, there = path[i], path[i + 1]
+        for a in range(N_ACTIONS):
+            if next_full[here, a] == there:
+                total += discount * reward[here, a]
+                break
+        discount *= gamma
+    return total
+
+
+@_inlined
+def step_size(alpha, decay, n_updates):
+    """alpha / n^decay, the step of a pair's n-th update (:func:`planner.updates.step_size`)."""
+    return alpha / math.pow(n_updates, decay)
+
+
+@_inlined
+def _same_cells(tracked, tracked_length, path, length):
+    if tracked_length != length:
+        return False
+    for i in range(length):
+        if tracked[i] != path[i] // N_HEADINGS:
+            return False
+    return True
+
+
+@_inlined
+def _rows_settled(q, obs_of_full, path, length, reference_rows, tolerance):
+    for i in range(length):
+        obs = obs_of_full[path[i]]
+        for a in range(N_ACTIONS):
+            if not (abs(q[obs, a] - reference_rows[i, a]) <= tolerance):
+                return False
+    return True
+
+
+@_inlined
+def _retested(updates, obs_of_full, legal, path, length, reference_counts):
+    """Every legal move at every path state but the goal updated again since the window began
+    (:meth:`planner.train.ConvergenceTracker.update`'s ``tested``)."""
+    for i in range(length - 1):
+        obs = obs_of_full[path[i]]
+        cell = path[i] // N_HEADINGS
+        for a in range(N_ACTIONS):
+            if legal[cell, a] and updates[obs, a] - reference_counts[i, a] < 1:
+                return False
+    return True
+
+
+@_compiled
+def train_run(
+    next_full,
+    is_goal,
+    reward,
+    obs_of_full,
+    legal,
+    heuristic,
+    start_full,
+    improved,
+    sarsa,
+    alpha,
+    alpha_decay,
+    gamma,
+    heuristic_tries,
+    max_steps,
+    max_episodes,
+    epsilon,
+    tau,
+    stop_rule,
+    window,
+    tolerance,
+    draws,
+    starts,
+    q,
+    updates,
+    carry,
+    curve,
+    path,
+    tracked,
+    reference_rows,
+    reference_counts,
+    visited,
+    cumulative,
+):
+    """Train one run until it is DONE or ``draws`` or ``starts`` runs out (NEED_DRAWS,
+    NEED_STARTS: refill it from the row 0 and call again with the same other arrays).
+
+    The world: ``next_full`` [F, 8], ``is_goal`` [F], ``reward`` [F, 8] (the learner's reward),
+    ``obs_of_full`` [F], ``legal`` [C, 8], ``heuristic`` [C, 3], ``start_full``. The learner:
+    ``improved`` (Alg. 3 rather than epsilon-greedy), ``sarsa`` (rather than Q-learning), the
+    step size, ``epsilon`` and ``tau`` [max_episodes] by episode, and the stop rule (a
+    :data:`STOP_RULES` code). Updated in place: ``q`` [n_obs, 8], ``updates`` (per pair),
+    ``carry`` (:data:`CARRY`), ``curve`` [max_episodes] (moves per episode), ``path`` [F] (the
+    greedy path of the last episode). Scratch: ``tracked`` [F], ``reference_rows`` [F, 8],
+    ``reference_counts`` [F, 8] (int64), ``visited`` [F] (all False), ``cumulative`` [8].
+    """
+    run = carry[0]
+    episode = run.episode
+    state = run.state
+    steps = run.steps
+    total_steps = run.total_steps
+    draw_row = run.draw_row
+    start_row = run.start_row
+    pending = run.pending
+    pending_obs = run.pending_obs
+    pending_action = run.pending_action
+    pending_reward = run.pending_reward
+    status = DONE
+    while True:
+        if state < 0:  # a new episode: no SARSA transition carries over
+            if start_row == starts.shape[0]:
+                status = NEED_STARTS
+                break
+            state = starts[start_row]
+            start_row += 1
+            steps = 0
+            pending = False
+        if draw_row == draws.shape[0]:
+            status = NEED_DRAWS
+            break
+        obs = obs_of_full[state]
+        cell = state // N_HEADINGS
+        action = select_action(
+            q,
+            obs,
+            draws,
+            draw_row,
+            epsilon[episode - 1],
+            tau[episode - 1],
+            improved,
+            heuristic,
+            legal,
+            cell,
+            heuristic_tries,
+            cumulative,
+        )
+        draw_row += 1
+        if pending:  # SARSA: the pending transition's target needs the action just chosen
+            target = pending_reward + gamma * q[obs, action]
+            updates[pending_obs, pending_action] += 1
+            rate = step_size(alpha, alpha_decay, updates[pending_obs, pending_action])
+            q[pending_obs, pending_action] = q[pending_obs, pending_action] + rate * (
+                target - q[pending_obs, pending_action]
+            )
+            pending = False
+        nxt = next_full[state, action]
+        r = reward[state, action]
+        done = is_goal[nxt]
+        if sarsa and not done:
+            pending = True
+            pending_obs, pending_action, pending_reward = obs, action, r
+        else:  # Eq. 1, without the bootstrap from the goal
+            next_obs = obs_of_full[nxt]
+            best = q[next_obs, 0]
+            for a in range(1, N_ACTIONS):
+                best = max(best, q[next_obs, a])
+            target = r + (0.0 if done else gamma * best)
+            updates[obs, action] += 1
+            rate = step_size(alpha, alpha_decay, updates[obs, action])
+            q[obs, action] = q[obs, action] + rate * (target - q[obs, action])
+        state = nxt
+        steps += 1
+        total_steps += 1
+        if not (done or steps >= max_steps):
+            continue
+
+        # The episode is over: trace the greedy path and let the stop rule judge it.
+        curve[episode - 1] = steps
+        length = greedy_full_path(q, obs_of_full, next_full, is_goal, start_full, path, visited)
+        found = length >= 0
+        if stop_rule == RULE_RETURN:
+            value = discounted_return(reward, next_full, path, length, gamma) if found else 0.0
+            same = found and run.has_reference and abs(value - run.reference_return) <= tolerance
+            if not same:
+                run.has_reference = found
+                run.reference_return = value
+        else:
+            same = found and _same_cells(tracked, run.tracked_length, path, length)
+            if same and stop_rule == RULE_PATH_VALUES:
+                same = _rows_settled(q, obs_of_full, path, length, reference_rows, tolerance)
+            if not same:
+                run.tracked_length = length
+                for i in range(length):
+                    tracked[i] = path[i] // N_HEADINGS
+                    if stop_rule == RULE_PATH_VALUES:
+                        obs = obs_of_full[path[i]]
+                        for a in range(N_ACTIONS):
+                            reference_rows[i, a] = q[obs, a]
+                            reference_counts[i, a] = updates[obs, a]
+        if same:
+            run.count += 1
+        else:
+            run.since_episode = episode
+            run.count = 1 if found else 0
+        converged = run.count >= window
+        if converged and stop_rule == RULE_PATH_VALUES:
+            converged = _retested(updates, obs_of_full, legal, path, length, reference_counts)
+        if converged or episode == max_episodes:
+            run.converged = converged
+            run.path_length = length
+            status = DONE
+            break
+        episode += 1
+        state = -1
+
+    run.episode = episode
+    run.state = state
+    run.steps = steps
+    run.total_steps = total_steps
+    run.draw_row = draw_row
+    run.start_row = start_row
+    run.pending = pending
+    run.pending_obs = pending_obs
+    run.pending_action = pending_action
+    run.pending_reward = pending_reward
+    return status
+
+
+def warm_up() -> None:
+    """Compile :func:`train_run` (or load it from numba's cache) for the argument types that
+    :mod:`planner.train` passes, by training a two-cell corridor for a few steps."""
+    n_full = 2 * N_HEADINGS
+    start, right = N_ACTIONS, 2  # cell 0 without a heading; the move towards cell 1
+    next_full = np.repeat(np.arange(n_full, dtype=np.int64)[:, None], N_ACTIONS, axis=1)
+    next_full[:N_HEADINGS, right] = N_HEADINGS + right
+    legal = np.zeros((2, N_ACTIONS), dtype=np.bool_)
+    legal[0, right] = True
+    q = np.zeros((2, N_ACTIONS))
+    train_run(
+        next_full,
+        np.arange(n_full) >= N_HEADINGS,
+        np.zeros((n_full, N_ACTIONS)),
+        np.arange(n_full, dtype=np.int64) // N_HEADINGS,
+        legal,
+        np.ones((2, N_HEURISTIC), dtype=np.int64),
+        start,
+        True,
+        False,
+        0.5,
+        0.0,
+        0.9,
+        3,
+        10,
+        2,
+        np.full(2, 0.5),
+        np.full(2, 1.0),
+        STOP_RULES.index("path_values"),
+        1,
+        0.05,
+        np.random.default_rng(0).random((64, U_TRIES + 3)),
+        np.full(2, start, dtype=np.int64),
+        q,
+        np.zeros(q.shape, dtype=np.int64),
+        new_carry(),
+        np.zeros(2, dtype=np.int64),
+        np.zeros(n_full, dtype=np.int64),
+        np.zeros(n_full, dtype=np.int64),
+        np.zeros((n_full, N_ACTIONS)),
+        np.zeros((n_full, N_ACTIONS), dtype=np.int64),
+        np.zeros(n_full, dtype=np.bool_),
+        np.zeros(N_ACTIONS),
+    )

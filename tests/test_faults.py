@@ -1,0 +1,77 @@
+"""The fault suite: hostile input and special files (issue 12). Each case failed before its fix."""
+
+from __future__ import annotations
+
+import os
+import stat
+
+import pytest
+
+from iqlsim.cli import main
+from iqlsim.io import NotARegularFile, write_bytes_atomic
+from worlds.world import load_world, safe_name
+
+GRID = "grid: |\n  S...\n  ...G\n"
+
+
+def _world(tmp_path, name_line: str, filename: str = "w.yaml"):
+    path = tmp_path / filename
+    path.write_text(f"{name_line}cell_size: 0.5\n{GRID}", encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        '"../../../../tmp/X/evil"',
+        '"a/b"',
+        '"with\\0nul"',
+        '"$\\\\alpha$ math"',
+        '"' + "n" * 250 + '"',
+        '".hidden"',
+        '"two..dots"',
+    ],
+)
+def test_a_world_name_that_is_not_a_plain_name_is_refused_at_load_time(tmp_path, capsys, name):
+    path = _world(tmp_path, f"name: {name}\n")
+    assert main(["world", "validate", str(path)]) == 2
+    lines = capsys.readouterr().out.strip().splitlines()  # validate lists problems on stdout
+    assert len(lines) == 1 and f"{path}:1:" in lines[0] and "plain name" in lines[0], lines
+    assert len(lines[0]) < 300  # a long name is shown shortened
+
+
+def test_a_name_taken_from_the_file_name_is_made_plain(tmp_path):
+    path = _world(tmp_path, "", filename="my lab (v2).yaml")
+    assert load_world(path).name == "my_lab__v2_"
+    assert safe_name("../../etc/passwd") == "etc_passwd"
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder"])
+def test_an_output_never_replaces_what_is_not_a_regular_file(tmp_path, kind):
+    target = tmp_path / "plan.json"
+    if kind == "fifo":
+        os.mkfifo(target)
+    else:
+        target.mkdir()
+    with pytest.raises(NotARegularFile, match="not a regular file"):
+        write_bytes_atomic(target, b"{}")
+    mode = os.lstat(target).st_mode
+    assert stat.S_ISFIFO(mode) if kind == "fifo" else stat.S_ISDIR(mode)
+    assert [p.name for p in tmp_path.iterdir()] == ["plan.json"]  # no temp file left
+
+
+def test_dev_null_as_an_output_stays_a_device():
+    with pytest.raises(NotARegularFile, match="a device"):
+        write_bytes_atomic("/dev/null", b"x")
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+def test_the_cli_refuses_a_special_file_in_one_line_and_leaves_it(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "plan.png")
+    assert main(["plan", "--world", "two_walls", "--algo", "shortest", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "plan.png" in err[0] and "not a regular file" in err[0], err
+    assert stat.S_ISFIFO(os.lstat(out / "plan.png").st_mode)
+    assert not (out / "plan.json").exists()

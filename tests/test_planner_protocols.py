@@ -1,0 +1,115 @@
+"""Training protocols: named presets, the settled stop rule, and what each measures."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from helpers import grid_world
+
+from planner.config import ConfigError, PlannerConfig
+from planner.plan import plan
+from planner.protocols import PROTOCOL_FIELDS, PROTOCOLS, parse_protocol, protocol_config
+from planner.train import ConvergenceTracker
+
+SMALL = grid_world(
+    "........G",
+    "...###...",
+    ".....#...",
+    "S....#...",
+    name="small",
+)
+
+
+def test_the_default_configuration_is_the_settled_protocol():
+    assert PlannerConfig() == protocol_config("settled")
+    assert PlannerConfig().protocol == "settled"
+
+
+def test_the_paper_protocol_is_alg_3_as_printed():
+    config = protocol_config("paper")
+    assert (config.epsilon, config.epsilon_schedule, config.epsilon_min) == (0.5, "harmonic", 0.0)
+    assert (config.convergence_window, config.stop_rule, config.max_episodes) == (10, "path", 1000)
+
+
+@pytest.mark.parametrize("name", sorted(PROTOCOLS))
+def test_every_protocol_sets_only_exploration_and_stopping(name):
+    config = protocol_config(name)
+    default = PlannerConfig()
+    changed = {
+        f.name for f in dataclasses.fields(config) if getattr(config, f.name) != getattr(default, f.name)
+    }
+    assert changed <= set(PROTOCOL_FIELDS) | {"protocol"}
+    assert config.protocol == name
+
+
+def test_a_window_suffix_and_explicit_overrides():
+    config = protocol_config("paper@50", alpha=0.3)
+    assert config.convergence_window == 50 and config.alpha == 0.3 and config.protocol == "paper@50"
+    assert parse_protocol("settled") == ("settled", None)
+
+
+@pytest.mark.parametrize("spec", ["greedy", "paper@", "paper@x", "paper@0", ""])
+def test_bad_protocols_are_refused_with_the_choices(spec):
+    with pytest.raises(ConfigError, match="protocol"):
+        protocol_config(spec)
+
+
+def test_path_values_restarts_the_window_when_a_value_at_the_path_moves():
+    tracker = ConvergenceTracker(3, "path_values", tolerance=0.1)
+    rows = np.zeros((2, 8))
+    assert not tracker.update(1, (1, 2), rows)
+    assert not tracker.update(2, (1, 2), rows + 0.05)  # within the tolerance of the window's first
+    moved = rows.copy()
+    moved[0, 5] = 0.5  # an alternative action at a path state still being learned
+    assert not tracker.update(3, (1, 2), moved)
+    assert tracker.since_episode == 3
+    assert not tracker.update(4, (1, 2), moved)
+    assert tracker.update(5, (1, 2), moved)
+
+
+def test_the_return_rule_treats_equally_good_paths_as_one_result():
+    tracker = ConvergenceTracker(2, "return", tolerance=0.05)
+    assert not tracker.update(1, (1, 2, 3), path_return=10.0)
+    assert tracker.update(2, (1, 4, 3), path_return=10.02)
+    tracker = ConvergenceTracker(2, "return", tolerance=0.05)
+    assert not tracker.update(1, (1, 2, 3), path_return=10.0)
+    assert not tracker.update(2, (1, 4, 3), path_return=9.0)
+
+
+@pytest.mark.parametrize("algo", ["cql", "nnql"])
+def test_a_run_under_the_settled_protocol_reaches_its_own_optimum(algo):
+    result = plan(SMALL, algo, 0, PlannerConfig())
+    assert result.converged
+    assert result.regret["optimal"], result.regret
+
+
+def test_the_paper_protocol_stops_when_exploration_dies_not_at_the_optimum():
+    # Factorial epsilon ends exploration within five episodes: the path freezes, "converged"
+    # fires, and the frozen path is not the optimum (the finding behind the settled protocol).
+    results = [plan(SMALL, "cql", seed, protocol_config("factorial")) for seed in range(5)]
+    assert all(r.converged for r in results)
+    assert not all(r.regret["optimal"] for r in results)
+
+
+def test_a_window_completes_only_once_every_legal_move_at_the_path_was_retested():
+    tracker = ConvergenceTracker(2, "path_values", tolerance=0.1)
+    rows = np.zeros((2, 8))
+    legal = np.ones((2, 8), dtype=bool)
+    counts = np.zeros((2, 8), dtype=np.int64)
+    assert not tracker.update(1, (1, 2), rows, tested=(counts, legal))
+    counts = counts.copy()
+    counts[0, :7] += 1  # one legal move at the first state was never tried again
+    assert not tracker.update(2, (1, 2), rows, tested=(counts, legal))
+    legal_without_it = legal.copy()
+    legal_without_it[0, 7] = False  # ... unless it is a collision: collisions need no re-test
+    assert tracker.update(3, (1, 2), rows, tested=(counts, legal_without_it))
+    counts[0, 7] += 1
+    assert tracker.update(4, (1, 2), rows, tested=(counts, legal))
+    assert tracker.since_episode == 1
+
+
+def test_iql_under_the_settled_protocol_is_not_declared_converged_on_untried_moves():
+    # Alg. 2 only tries the moves towards the goal, so the others are never re-tested: without
+    # the guard the window filled within a few dozen episodes on an unvalued path.
+    result = plan(SMALL, "iql", 0, dataclasses.replace(PlannerConfig(), max_episodes=300))
+    assert not result.converged
