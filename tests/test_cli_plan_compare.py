@@ -289,7 +289,17 @@ def test_an_out_that_is_a_file_is_refused_before_any_work(tmp_path, command, cap
 
 def test_report_redraws_a_compare_from_its_results_byte_for_byte(tmp_path, small_world, capsys):
     first, again = tmp_path / "first", tmp_path / "again"
-    args = ["compare", "--world", str(small_world), "--algos", "cql,nnql", "--runs", "2", "--protocols", "paper"]
+    args = [
+        "compare",
+        "--world",
+        str(small_world),
+        "--algos",
+        "cql,nnql",
+        "--runs",
+        "2",
+        "--protocols",
+        "paper",
+    ]
     assert main([*args, "--out", str(first)]) == 0
     assert main(["report", str(first / "results.json"), "--out", str(again)]) == 0
     for name in ("report.md", "results.csv", "results.json"):
