@@ -666,7 +666,8 @@ def stop_rule_text(protocol: str | None, config: dict[str, Any]) -> str:
     if rule == "path_values":
         return (
             f"{where} convergence also needs every Q entry at the greedy path's states (all eight actions) to stay "
-            f"within {config.get('value_tolerance')} of its value at the window's start; {explore}."
+            f"within {config.get('value_tolerance')} of its value at the window's start, and every legal move "
+            f"there to have been updated again inside the window (a value nobody re-tested is not settled); {explore}."
         )
     if rule == "return":
         return (
@@ -720,7 +721,7 @@ def report(
     out = [
         "# iqlsim compare: the paper's Table 1",
         "",
-        f"Command: `{command}`",
+        f"Command: `{command}`" if command else "Command: not recorded (these results predate the record)",
         "",
         f"{n_runs} runs per {per}; run *i* uses seed *base + i* and is reproduced by "
         "`iqlsim plan --seed` with that seed. Means ± standard deviations are over the converged runs "

@@ -16,6 +16,11 @@ REFERENCES = ("shortest", "optimal")
 STATE_MODELS = ("cell", "cell_heading")
 
 
+#: The largest episode or step count a run may ask for (the kernel counts in int64; a run of
+#: 10 M episodes of 10 M moves is far past anything useful).
+MAX_COUNT = 10_000_000
+
+
 class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names the option and the fix."""
 
@@ -113,10 +118,10 @@ class PlannerConfig:
 
         parse_protocol(self.protocol)
 
-        for name in ("alpha", "gamma"):
-            value = getattr(self, name)
-            if not (0.0 < value <= 1.0) or not math.isfinite(value):
-                raise bad(name, "must be in (0, 1]")
+        if not (0.0 < self.alpha <= 1.0) or not math.isfinite(self.alpha):
+            raise bad("alpha", "must be in (0, 1]")
+        if not (0.0 < self.gamma < 1.0):
+            raise bad("gamma", "must be in (0, 1): the exact optimum (value iteration) needs discounting")
         if not (0.0 <= self.epsilon <= 1.0):
             raise bad("epsilon", "must be in [0, 1]")
         if not (0.0 <= self.alpha_decay <= 1.0):
@@ -139,6 +144,11 @@ class PlannerConfig:
         for name in ("heuristic_tries", "max_episodes", "max_steps", "convergence_window"):
             if getattr(self, name) < 1:
                 raise bad(name, "must be a whole number of at least 1")
+        for name in ("max_episodes", "max_steps"):
+            if getattr(self, name) > MAX_COUNT:
+                raise bad(name, f"must be at most {MAX_COUNT:,}")
+        if self.convergence_window > self.max_episodes:
+            raise bad("convergence_window", f"must be at most --max-episodes ({self.max_episodes})")
         for name in (
             "step_cost",
             "turn_cost_45",

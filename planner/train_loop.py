@@ -8,12 +8,10 @@ To make bit-for-bit equality possible, the two transcendental functions of a ste
 scalar libm ones that compiled code calls, not numpy's vectorised ufuncs (which may differ in
 the last bit): Eq. 4's exponential is ``math.exp`` per element (:mod:`planner.selection`), and
 the step size ``alpha / n^decay`` of :func:`planner.updates.step_size` is taken with
-``math.pow`` (:func:`_step_size`). Neither changes what the algorithm does.
+``math.pow``. Neither changes what the algorithm does.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -28,12 +26,7 @@ from planner.train import (
     greedy_evaluation,
     make_tracker,
 )
-from planner.updates import q_learning_target, sarsa_target, td_step
-
-
-def _step_size(alpha: float, decay: float, n_updates: int) -> float:
-    """:func:`planner.updates.step_size` of one pair, with the scalar libm ``math.pow``."""
-    return alpha / math.pow(n_updates, decay)
+from planner.updates import q_learning_target, sarsa_target, step_size, td_step
 
 
 def train_one(spec: RunSpec) -> TrainResult:
@@ -96,7 +89,7 @@ def train_one_with_q(spec: RunSpec) -> tuple[TrainResult, np.ndarray]:
                 p_obs, p_action, p_reward = pending
                 target = sarsa_target(p_reward, config.gamma, q[obs, action])
                 updates[p_obs, p_action] += 1
-                rate = _step_size(config.alpha, config.alpha_decay, updates[p_obs, p_action])
+                rate = step_size(config.alpha, config.alpha_decay, updates[p_obs, p_action])
                 q[p_obs, p_action] = td_step(q[p_obs, p_action], target, rate)
                 pending = None
             nxt = int(model.next_full[state, action])
@@ -107,7 +100,7 @@ def train_one_with_q(spec: RunSpec) -> tuple[TrainResult, np.ndarray]:
             else:
                 target = q_learning_target(r, config.gamma, q[obs_of_full[nxt]].max(), done)
                 updates[obs, action] += 1
-                rate = _step_size(config.alpha, config.alpha_decay, updates[obs, action])
+                rate = step_size(config.alpha, config.alpha_decay, updates[obs, action])
                 q[obs, action] = td_step(q[obs, action], target, rate)
             state = nxt
             steps += 1

@@ -5,6 +5,8 @@ They work on scalars and on arrays alike, so the batch trainer and the plain loo
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -23,10 +25,11 @@ def td_step(q_sa, target, alpha):
     return q_sa + alpha * (target - q_sa)
 
 
-def step_size(alpha, decay, n_updates):
+def step_size(alpha: float, decay: float, n_updates: int) -> float:
     """The step size of a pair's ``n_updates``-th update (1-based): ``alpha / n^decay``.
 
-    decay 0 is Eq. 1's constant alpha; 0.5 < decay <= 1 satisfies the Robbins-Monro conditions
-    under which SARSA's noisy on-policy targets average out while it still explores.
+    decay 0 is Eq. 1's constant alpha; 0.5 < decay <= 1 satisfies the Robbins-Monro conditions.
+    Scalar, with libm's ``math.pow`` (which the numba kernel also calls; numpy's vectorised
+    power differs from it in the last bit on some machines).
     """
-    return alpha / np.power(n_updates, decay)
+    return alpha / math.pow(n_updates, decay)

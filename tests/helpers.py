@@ -9,3 +9,24 @@ def grid_world(*rows: str, name: str = "tiny", cell_size: float = 0.5) -> World:
     """A world from grid rows given top (north) row first."""
     text = f"name: {name}\ncell_size: {cell_size}\ngrid: |\n" + "".join(f"  {row}\n" for row in rows)
     return parse_world(text, f"{name}.yaml")
+
+
+#: A 9x4 world with a wall between start and goal (the planner tests' small case).
+SMALL = grid_world(
+    "........G",
+    "...###...",
+    ".....#...",
+    "S....#...",
+    name="small",
+)
+
+#: A 10x6 world whose walls make a trap in front of the start.
+TRAP = grid_world(
+    "..........",
+    "..####....",
+    ".....#....",
+    "S....#..G.",
+    ".....#....",
+    "..####....",
+    name="trap",
+)

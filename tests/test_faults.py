@@ -60,10 +60,23 @@ def test_an_output_never_replaces_what_is_not_a_regular_file(tmp_path, kind):
     assert [p.name for p in tmp_path.iterdir()] == ["plan.json"]  # no temp file left
 
 
-def test_dev_null_as_an_output_stays_a_device():
+def test_a_device_as_an_output_stays_a_device(tmp_path):
+    # A null device node of our own (root can make one), so that a regression cannot destroy
+    # the machine's /dev/null.
+    device = tmp_path / "null"
+    try:
+        os.mknod(device, stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    except PermissionError:
+        pytest.skip("making a device node needs root")
     with pytest.raises(NotARegularFile, match="a device"):
-        write_bytes_atomic("/dev/null", b"x")
-    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+        write_bytes_atomic(device, b"x")
+    assert stat.S_ISCHR(os.lstat(device).st_mode)
+
+
+def test_world_new_makes_a_plain_name_from_any_file_name(tmp_path, capsys):
+    out = tmp_path / "my map (v2).yaml"
+    assert main(["world", "new", "--size", "5x5", "--out", str(out)]) == 0
+    assert load_world(out).name == "my_map__v2_"
 
 
 def test_the_cli_refuses_a_special_file_in_one_line_and_leaves_it(tmp_path, capsys):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import grid_world
+from helpers import TRAP
 
 from planner import kernel
 from planner.algorithms import get_algorithm, initial_q_table
@@ -28,19 +28,9 @@ from planner.train import (
     greedy_full_path,
     train_batch,
 )
-from planner.train_loop import _step_size
+from planner.updates import step_size
 
 ROOT = Path(__file__).resolve().parents[1]
-
-TRAP = grid_world(
-    "..........",
-    "..####....",
-    ".....#....",
-    "S....#..G.",
-    ".....#....",
-    "..####....",
-    name="trap",
-)
 
 
 @pytest.mark.parametrize("width", [4, 5, 6])
@@ -172,7 +162,7 @@ def test_greedy_path_and_its_return_are_the_python_ones(state):
 def test_step_size_is_the_plain_loops(decay):
     counts = np.arange(1, 20_001)
     assert [kernel.step_size(0.5, decay, int(n)) for n in counts] == [
-        _step_size(0.5, decay, int(n)) for n in counts
+        step_size(0.5, decay, int(n)) for n in counts
     ]
 
 

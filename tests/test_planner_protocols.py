@@ -4,25 +4,20 @@ import dataclasses
 
 import numpy as np
 import pytest
-from helpers import grid_world
+from helpers import SMALL
 
 from planner.config import ConfigError, PlannerConfig
 from planner.plan import plan
 from planner.protocols import PROTOCOL_FIELDS, PROTOCOLS, parse_protocol, protocol_config
 from planner.train import ConvergenceTracker
 
-SMALL = grid_world(
-    "........G",
-    "...###...",
-    ".....#...",
-    "S....#...",
-    name="small",
-)
 
-
-def test_the_default_configuration_is_the_settled_protocol():
-    assert PlannerConfig() == protocol_config("settled")
-    assert PlannerConfig().protocol == "settled"
+def test_the_default_configuration_is_the_settled_protocol_as_documented():
+    config = PlannerConfig()
+    assert config == protocol_config("settled") and config.protocol == "settled"
+    # docs/planner.md's table: epsilon 1 in every episode, path_values, K = 30, tolerance 0.05
+    assert (config.epsilon, config.epsilon_schedule, config.stop_rule) == (1.0, "constant", "path_values")
+    assert (config.convergence_window, config.value_tolerance, config.max_episodes) == (30, 0.05, 5000)
 
 
 def test_the_paper_protocol_is_alg_3_as_printed():
@@ -83,7 +78,7 @@ def test_a_run_under_the_settled_protocol_reaches_its_own_optimum(algo):
     assert result.regret["optimal"], result.regret
 
 
-def test_the_paper_protocol_stops_when_exploration_dies_not_at_the_optimum():
+def test_a_protocol_whose_exploration_dies_stops_without_reaching_the_optimum():
     # Factorial epsilon ends exploration within five episodes: the path freezes, "converged"
     # fires, and the frozen path is not the optimum (the finding behind the settled protocol).
     results = [plan(SMALL, "cql", seed, protocol_config("factorial")) for seed in range(5)]
@@ -113,3 +108,29 @@ def test_iql_under_the_settled_protocol_is_not_declared_converged_on_untried_mov
     # the guard the window filled within a few dozen episodes on an unvalued path.
     result = plan(SMALL, "iql", 0, dataclasses.replace(PlannerConfig(), max_episodes=300))
     assert not result.converged
+
+
+@pytest.mark.parametrize("state", ["cell", "cell_heading"])
+@pytest.mark.parametrize("algo", ["cql", "nnql"])
+def test_the_kernel_and_the_loop_agree_on_runs_that_converge_under_path_values(algo, state):
+    # The settled stop rule's converge branch (values settled and every legal move re-tested),
+    # exercised: a short window so that the runs converge.
+    from planner.model import build_model
+    from planner.train import RunSpec, train_batch
+    from planner.train_loop import train_one
+
+    config = protocol_config("settled@4", state=state, value_tolerance=0.5)
+    model = build_model(SMALL, config)
+    specs = [RunSpec(model, algo, seed) for seed in (0, 3)]
+    for spec, result in zip(specs, train_batch(specs)):
+        assert result.converged
+        assert result == train_one(spec)
+
+
+def test_explicit_protocol_options_are_recorded_in_the_label():
+    from planner.protocols import protocol_label
+
+    config = protocol_config("paper", convergence_window=20)
+    assert protocol_label("paper", config) == "paper+convergence_window=20"
+    assert protocol_label("paper", protocol_config("paper")) == "paper"
+    assert parse_protocol("paper+convergence_window=20") == ("paper", None)

@@ -5,7 +5,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from helpers import grid_world
+from helpers import SMALL, TRAP, grid_world
 
 from planner.config import PlannerConfig
 from planner.model import build_model
@@ -23,25 +23,6 @@ from planner.train import (
 from planner.train_loop import train_one_with_q
 from planner.updates import q_learning_target, sarsa_target, td_step
 from worlds import resolve_world
-
-SMALL = grid_world(
-    "........G",
-    "...###...",
-    ".....#...",
-    "S....#...",
-    name="small",
-)
-
-
-TRAP = grid_world(
-    "..........",
-    "..####....",
-    ".....#....",
-    "S....#..G.",
-    ".....#....",
-    "..####....",
-    name="trap",
-)
 
 
 def test_q_learning_and_sarsa_targets_differ_as_the_definitions_say():

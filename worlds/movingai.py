@@ -18,7 +18,7 @@ import numpy as np
 
 from worlds.lattice import MOVES, legal_moves
 from worlds.occupancy import build_world
-from worlds.world import DEFAULT_CELL_SIZE_M, MAX_SIDE_CELLS, Problem, World, WorldError
+from worlds.world import DEFAULT_CELL_SIZE_M, MAX_SIDE_CELLS, Problem, World, WorldError, safe_name
 
 PASSABLE, BLOCKED = ".GS", "@OTW"
 
@@ -230,7 +230,7 @@ def import_movingai(
         None if start is None else to_world_cell(start, height),
         None if goal is None else to_world_cell(goal, height),
         given,
-        name=name or Path(path).stem,
+        name=name or safe_name(Path(path).stem),
         description=f"MovingAI map {Path(path).name} ({width}x{height})",
         cell_size_m=float(cell_size_m),
         metadata=metadata,

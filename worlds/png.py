@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from worlds.occupancy import build_world, check_size, crop_to_free, resample_any
-from worlds.world import DEFAULT_CELL_SIZE_M, World, WorldError
+from worlds.world import DEFAULT_CELL_SIZE_M, World, WorldError, safe_name
 
 DARK_BELOW = 0.5
 """A pixel whose brightness (0 black .. 1 white) is below this is an obstacle."""
@@ -100,7 +100,7 @@ def import_png(
         cells.get("start"),
         cells.get("goal"),
         given,
-        name=name or Path(path).stem,
+        name=name or safe_name(Path(path).stem),
         description=f"image {Path(path).name}: {width_px}x{height_px} px at {resolution_m:g} m{resampled}",
         cell_size_m=float(cell),
         metadata={

@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from worlds.occupancy import build_world, check_size, crop_to_free, resample_any
-from worlds.world import Problem, World, WorldError
+from worlds.world import Problem, World, WorldError, safe_name
 
 MODES = ("trinary", "scale", "raw")
 DEFAULT_OCCUPIED_THRESH = 0.65
@@ -293,7 +293,7 @@ def import_ros(
         cells.get("start"),
         cells.get("goal"),
         given,
-        name=name or Path(path).stem,
+        name=name or safe_name(Path(path).stem),
         description=f"ROS map {Path(path).name}: {width_px}x{height_px} px at {ros_map.resolution_m:g} m{resampled}",
         cell_size_m=float(cell),
         metadata=metadata,

@@ -74,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
         )
     protocols = _protocols(args.protocols)
     bases = {p: planner_config_from_args(args, exclude=("state",), protocol=p) for p in protocols}
+    # What each protocol is recorded as (its name, plus any of its options given explicitly).
+    labels = [bases[p].protocol for p in protocols]
     if args.jobs < 1:
         raise UsageError(f"--jobs {args.jobs}: give at least 1 worker process")
     sim_config = None
@@ -97,11 +99,11 @@ def run(args: argparse.Namespace) -> int:
     pictures: dict[str, object] = {}
     sections: list[str] = []
     if sim_config is not None:
-        sections, pictures = _simulate(runs, worlds, states, algos, protocols, sim_config, args)
+        sections, pictures = _simulate(runs, worlds, states, algos, labels, sim_config, args)
 
     command = "iqlsim " + " ".join(shlex.quote(a) for a in args.argv)
     world_pairs = [(w.name, w.description) for w in worlds]
-    write_report_files(out, runs, world_pairs, states, algos, protocols, command, sections, pictures)
+    write_report_files(out, runs, world_pairs, states, algos, labels, command, sections, pictures)
     simulated = " simulated," if sim_config is not None else ""
     print(
         f"wrote {out / 'report.md'}, results.json, results.csv and figures ({n_learners} runs,{simulated} "
@@ -120,7 +122,7 @@ def write_report_files(out, runs, world_pairs, states, algos, protocols, command
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(header)
     writer.writerows(rows)
-    write_json_atomic(out / "results.json", {"command": command, "runs": runs})
+    write_json_atomic(out / "results.json", {"command": command, "runs": runs})  # command None: not recorded
     write_text_atomic(out / "results.csv", buffer.getvalue())
     write_figure_atomic(out / "learning_curves.png", learning_curves_figure(runs, names, states, algos))
     write_figure_atomic(out / FIGURE_5A_FILE, figure_5a(runs, names, states, algos))

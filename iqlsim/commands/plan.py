@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +11,7 @@ from iqlsim.io import check_out_dir, write_json_atomic, write_png_atomic
 from iqlsim.options import add_options, from_args, seed
 from planner.config import REFERENCES, PlannerConfig
 from planner.plan import ALL_ALGOS, PlanResult, plan
-from planner.protocols import protocol_config
+from planner.protocols import protocol_config, protocol_label
 from worlds import World, resolve_world
 from worlds.render import render_world
 
@@ -27,7 +28,8 @@ def planner_config_from_args(
     when the command chooses it), then every option given explicitly on top."""
     spec = protocol or getattr(args, "protocol", None) or PlannerConfig().protocol
     base = protocol_config(spec)
-    return from_args(PlannerConfig, args, base=base, exclude=(*exclude, "protocol")).validate()
+    config = from_args(PlannerConfig, args, base=base, exclude=(*exclude, "protocol")).validate()
+    return dataclasses.replace(config, protocol=protocol_label(spec, config))
 
 
 def plan_image(world: World, result: PlanResult):

@@ -18,29 +18,43 @@ from iqlsim.physics import physics_report_section
 from iqlsim.report import TABLE_ORDER, protocol_of
 from planner.config import ALGORITHMS, REFERENCES
 
+MAX_RESULTS_BYTES = 1 << 30
+
+
+_RUN_FIELDS = {"world": str, "algo": str, "state": str, "seed": int, "converged": bool}
+
 
 def _load_runs(path: Path) -> tuple[list[dict], str | None]:
+    if not path.is_file():
+        what = "no such file" if not path.exists() else "not a regular file"
+        raise UsageError(f"{path}: {what} (give the results.json that 'iqlsim compare' wrote)")
+    if path.stat().st_size > MAX_RESULTS_BYTES:
+        raise UsageError(
+            f"{path}: larger than {MAX_RESULTS_BYTES // 2**20} MiB, not a results.json of 'iqlsim compare'"
+        )
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UsageError(
-            f"{path}: no such file (give the results.json that 'iqlsim compare' wrote)"
-        ) from None
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise UsageError(
             f"{path}: not a results.json ({type(exc).__name__}); give one that 'iqlsim compare' wrote"
         ) from None
     runs = data.get("runs") if isinstance(data, dict) else None
-    needed = {"world", "algo", "state", "seed", "converged", "metrics"}
-    if (
-        not isinstance(runs, list)
-        or not runs
-        or not all(isinstance(r, dict) and needed <= set(r) for r in runs)
-    ):
-        raise UsageError(
-            f"{path}: has no runs with {', '.join(sorted(needed))} (give a results.json of 'iqlsim compare')"
-        )
-    return runs, data.get("command")
+    if not isinstance(runs, list) or not runs:
+        raise UsageError(f"{path}: has no 'runs' list (give a results.json of 'iqlsim compare')")
+    for i, run in enumerate(runs):
+        bad = [
+            k
+            for k, kind in _RUN_FIELDS.items()
+            if not isinstance(run, dict) or not isinstance(run.get(k), kind)
+        ]
+        if not bad and not (isinstance(run.get("config"), dict) and "metrics" in run):
+            bad = ["config", "metrics"]
+        if bad:
+            raise UsageError(
+                f"{path}: run {i} lacks or mistypes {', '.join(bad)} (give a results.json of 'iqlsim compare')"
+            )
+    command = data.get("command")
+    return runs, command if isinstance(command, str) else None
 
 
 def _first_seen(values) -> list:
@@ -48,15 +62,17 @@ def _first_seen(values) -> list:
 
 
 def _description(run: dict) -> str:
-    from worlds import resolve_world
+    """A bundled world's description (results name bundled worlds as worlds/NAME.yaml); other
+    world files are not opened: a results file may come from anywhere."""
+    from worlds.world import bundled_world_names, resolve_world
 
-    source = run.get("world_file") or run["world"]
-    candidates = [source, Path(source).stem] if source.startswith("worlds/") else [source]
-    for spec in candidates:
-        try:
-            return resolve_world(spec).description
-        except Exception:  # noqa: BLE001 - a moved world file only costs its description
-            continue
+    source = run.get("world_file")
+    if (
+        isinstance(source, str)
+        and source.startswith("worlds/")
+        and Path(source).stem in bundled_world_names()
+    ):
+        return resolve_world(Path(source).stem).description
     return ""
 
 
@@ -96,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         states,
         algos,
         protocols,
-        command or f"iqlsim report {path}",
+        command,
         sections,
         {},
     )

@@ -17,7 +17,15 @@ import numpy as np
 from iqlsim.errors import UsageError
 from iqlsim.io import write_bytes_atomic, write_png_atomic, write_text_atomic
 from worlds.check import check_world
-from worlds.world import MAX_SIDE_CELLS, World, WorldError, load_world_checked, parse_world, resolve_world
+from worlds.world import (
+    MAX_SIDE_CELLS,
+    World,
+    WorldError,
+    load_world_checked,
+    parse_world,
+    resolve_world,
+    safe_name,
+)
 
 IMPORT_FORMATS = ("ros", "movingai", "png")
 EXPORT_FORMATS = ("ros", "movingai", "png")
@@ -179,7 +187,7 @@ def run_new(args: argparse.Namespace) -> int:
     from worlds.generate import empty_world, random_world
 
     width, height = args.size
-    name = args.name or Path(args.out).stem
+    name = args.name or safe_name(Path(args.out).stem)
     if not args.random:
         if args.density is not None or args.seed is not None:
             raise UsageError("--density and --seed only apply to a random world (add --random)")
