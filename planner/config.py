@@ -144,11 +144,13 @@ class PlannerConfig:
         for name in ("heuristic_tries", "max_episodes", "max_steps", "convergence_window"):
             if getattr(self, name) < 1:
                 raise bad(name, "must be a whole number of at least 1")
-        for name in ("max_episodes", "max_steps"):
+        for name in ("max_episodes", "max_steps", "convergence_window"):
             if getattr(self, name) > MAX_COUNT:
                 raise bad(name, f"must be at most {MAX_COUNT:,}")
-        if self.convergence_window > self.max_episodes:
-            raise bad("convergence_window", f"must be at most --max-episodes ({self.max_episodes})")
+        if self.heuristic_tries > 100:
+            raise bad(
+                "heuristic_tries", "must be at most 100 (Alg. 2 uses 3; each try is a random draw per step)"
+            )
         for name in (
             "step_cost",
             "turn_cost_45",

@@ -14,5 +14,5 @@ if [ ! -x .venv/bin/iqlsim ] || [ pyproject.toml -nt .venv/.installed ]; then
     touch .venv/.installed
 fi
 out=${IQLSIM_OUT:-runs/main}
-.venv/bin/iqlsim compare --world two_walls --runs 10 --simulate --out "$out" "$@"
+.venv/bin/iqlsim compare --world two_walls --runs 10 --protocols settled,paper --simulate --out "$out" "$@"
 echo "report: $out/report.md"

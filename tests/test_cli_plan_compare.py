@@ -9,6 +9,7 @@ import cv2
 import pytest
 
 from iqlsim.cli import main
+from iqlsim.io import dumps_json
 
 SMALL_WORLD = """\
 name: small
@@ -79,7 +80,7 @@ def test_an_unconverged_plan_says_so_and_records_its_regret(tmp_path, small_worl
     args = ["plan", "--world", str(small_world), "--algo", "sarsa", "--max-episodes", "50"]
     assert main([*args, "--out", str(out)]) == 0
     record = json.loads((out / "plan.json").read_text())
-    assert record["protocol"] == "settled" and not record["converged"]
+    assert record["protocol"] == "settled+max_episodes=50" and not record["converged"]
     assert record["regret"]["optimum_return"] > 0 and record["regret"]["optimal"] is False
     assert "did not converge in 50 episodes" in capsys.readouterr().out
 
@@ -93,14 +94,20 @@ def test_plan_options_reach_the_config(tmp_path, small_world):
     assert record["config"]["alpha"] == 0.25 and record["config"]["turn_cost_90"] == 3.0
 
 
+def _runs_bytes(out) -> bytes:
+    return dumps_json(json.loads((out / "results.json").read_text())["runs"]).encode()
+
+
 def test_compare_writes_every_output_and_is_reproducible(tmp_path, small_world):
     args = ["compare", "--world", str(small_world), "two_walls", "--algos", "cql,iql", "--runs", "3"]
     args += ["--state", "cell,cell_heading", "--max-episodes", "120"]
     assert main([*args, "--out", str(tmp_path / "a")]) == 0
     assert main([*args, "--out", str(tmp_path / "b")]) == 0
-    first = (tmp_path / "a" / "results.json").read_bytes()
-    assert first == (tmp_path / "b" / "results.json").read_bytes()
-    runs = json.loads(first)["runs"]
+    # The runs are the same byte for byte; the recorded command differs by its --out (and --jobs).
+    first = _runs_bytes(tmp_path / "a")
+    assert first == _runs_bytes(tmp_path / "b")
+    assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
+    runs = json.loads(first)
     learners = [r for r in runs if r["algo"] in ("cql", "iql")]
     assert len(learners) == 2 * 2 * 2 * 3  # worlds x algos x states x runs
     assert {r["seed"] for r in learners} == {0, 1, 2}
@@ -183,7 +190,7 @@ def test_bad_world_is_one_line_and_exit_2(tmp_path, case, capsys):
     [
         (["plan", "--world", "two_walls", "--algo", "dqn"], "invalid choice: 'dqn'"),
         (["plan", "--world", "nowhere", "--algo", "iql"], "no such world file or bundled world"),
-        (["plan", "--world", "two_walls", "--algo", "iql", "--gamma", "0"], "--gamma 0.0: must be in (0, 1]"),
+        (["plan", "--world", "two_walls", "--algo", "iql", "--gamma", "0"], "--gamma 0.0: must be in (0, 1)"),
         (["plan", "--world", "two_walls", "--algo", "iql", "--max-episodes", "0"], "--max-episodes 0"),
         (["plan", "--world", "two_walls", "--algo", "iql", "--state", "pose"], "invalid choice: 'pose'"),
         (["compare", "--algos", "cql,dqn"], "--algos: unknown 'dqn'"),
@@ -247,9 +254,11 @@ def test_compare_simulate_adds_physics_and_is_independent_of_jobs(tmp_path):
     args = ["compare", "--world", str(world), "--algos", "cql,iql", "--runs", "2", "--simulate"]
     assert main([*args, "--jobs", "2", "--out", str(tmp_path / "a")]) == 0
     assert main([*args, "--jobs", "1", "--out", str(tmp_path / "b")]) == 0
-    first = (tmp_path / "a" / "results.json").read_bytes()
-    assert first == (tmp_path / "b" / "results.json").read_bytes()
-    runs = json.loads(first)["runs"]
+    # The runs are the same byte for byte; the recorded command differs by its --out (and --jobs).
+    first = _runs_bytes(tmp_path / "a")
+    assert first == _runs_bytes(tmp_path / "b")
+    assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
+    runs = json.loads(first)
     assert len(runs) == 2 * 2 + 2
     for run in runs:
         physics = run["physics"]

@@ -122,7 +122,9 @@ def write_report_files(out, runs, world_pairs, states, algos, protocols, command
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(header)
     writer.writerows(rows)
-    write_json_atomic(out / "results.json", {"command": command, "runs": runs})  # command None: not recorded
+    # The command (None: not recorded) and the worlds' descriptions, for 'iqlsim report'.
+    worlds = [{"name": name, "description": description} for name, description in world_pairs]
+    write_json_atomic(out / "results.json", {"command": command, "worlds": worlds, "runs": runs})
     write_text_atomic(out / "results.csv", buffer.getvalue())
     write_figure_atomic(out / "learning_curves.png", learning_curves_figure(runs, names, states, algos))
     write_figure_atomic(out / FIGURE_5A_FILE, figure_5a(runs, names, states, algos))

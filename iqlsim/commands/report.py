@@ -24,7 +24,7 @@ MAX_RESULTS_BYTES = 1 << 30
 _RUN_FIELDS = {"world": str, "algo": str, "state": str, "seed": int, "converged": bool}
 
 
-def _load_runs(path: Path) -> tuple[list[dict], str | None]:
+def _load_runs(path: Path) -> tuple[list[dict], str | None, dict[str, str]]:
     if not path.is_file():
         what = "no such file" if not path.exists() else "not a regular file"
         raise UsageError(f"{path}: {what} (give the results.json that 'iqlsim compare' wrote)")
@@ -54,7 +54,15 @@ def _load_runs(path: Path) -> tuple[list[dict], str | None]:
                 f"{path}: run {i} lacks or mistypes {', '.join(bad)} (give a results.json of 'iqlsim compare')"
             )
     command = data.get("command")
-    return runs, command if isinstance(command, str) else None
+    descriptions = {}
+    for item in data.get("worlds") or []:
+        if (
+            isinstance(item, dict)
+            and isinstance(item.get("name"), str)
+            and isinstance(item.get("description"), str)
+        ):
+            descriptions[item["name"]] = item["description"]
+    return runs, command if isinstance(command, str) else None, descriptions
 
 
 def _first_seen(values) -> list:
@@ -80,10 +88,13 @@ def run(args: argparse.Namespace) -> int:
     from iqlsim.commands.compare import write_report_files
 
     path = Path(args.results)
-    runs, command = _load_runs(path)
+    runs, command, descriptions = _load_runs(path)
     out = check_out_dir(args.out)
     worlds = _first_seen(r["world"] for r in runs)
-    world_pairs = [(w, _description(next(r for r in runs if r["world"] == w))) for w in worlds]
+    world_pairs = [
+        (w, descriptions[w] if w in descriptions else _description(next(r for r in runs if r["world"] == w)))
+        for w in worlds
+    ]
     states = _first_seen(r["state"] for r in runs)
     present = {r["algo"] for r in runs if r["algo"] not in REFERENCES}
     algos = [a for a in TABLE_ORDER if a in present] + sorted(present - set(ALGORITHMS))
