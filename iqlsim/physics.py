@@ -164,7 +164,19 @@ def _claim_sentence(label: str, key: str, per_wheel: bool, direction: str, by_al
     return text + "."
 
 
-def physics_report_section(runs: list[dict]) -> str:
+def physics_sections(runs: list[dict], protocols: list[str]) -> list[str]:
+    """:func:`physics_report_section` for each protocol's runs (the protocol named in the
+    heading when there are several)."""
+    from iqlsim.report import protocol_of
+
+    several = len(protocols) > 1
+    return [
+        physics_report_section([r for r in runs if protocol_of(r) == protocol], protocol if several else None)
+        for protocol in protocols
+    ]
+
+
+def physics_report_section(runs: list[dict], protocol: str | None = None) -> str:
     """Markdown: per world (and state), the physics table per planner and the claims' verdicts.
 
     Each run needs ``world``, ``algo``, ``state``, ``seed`` and a ``physics`` dict from
@@ -174,7 +186,7 @@ def physics_report_section(runs: list[dict]) -> str:
     means with a percentile bootstrap 95% interval; a claim holds only if the interval excludes
     0 in the claimed direction.
     """
-    lines = ["## Physics check (pybullet)", ""]
+    lines = ["## Physics check (pybullet)" + (f", protocol `{protocol}`" if protocol else ""), ""]
     lines.append(
         "Each plan driven by the PD follower on the simulated TurtleBot3-sized robot (docs/simulation.md). "
         "Mean ± SD over the converged runs whose robot reached the goal; *reached* and *collisions (all runs)* "

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.algorithms import get_algorithm
+from planner.metrics import path_actions
 from planner.model import N_HEADINGS, GridModel
 from planner.train import discounted_return, greedy_full_path
 
@@ -73,14 +74,16 @@ def value_iteration(
     raise RuntimeError("value iteration did not settle")  # gamma < 1 rules this out
 
 
-def learner_optimum(model: GridModel, algo: str) -> Optimum:
+def learner_optimum(model: GridModel, algo: str, q_star: np.ndarray | None = None) -> Optimum:
     """The exact optimum of ``algo``'s own problem on ``model`` (its reward and gamma; the full
     (cell, heading) state, which on cell states equals the cell MDP when the reward ignores the
-    heading and is the non-Markov case's reference when it does not)."""
+    heading and is the non-Markov case's reference when it does not). ``q_star``: that problem's
+    Q* when already solved (it depends on the world, the reward and gamma only, not on the
+    learner's state model or protocol)."""
     algorithm = get_algorithm(algo)
     reward = model.reward(algorithm.reward)
     gamma = model.config.gamma
-    q = value_iteration(model.next_full, reward, model.is_goal_full, gamma)
+    q = value_iteration(model.next_full, reward, model.is_goal_full, gamma) if q_star is None else q_star
     identity = np.arange(model.n_full)
     path = greedy_full_path(model, q, identity)
     assert path is not None  # the loader guarantees a reachable goal; Q* reaches it
@@ -119,13 +122,10 @@ def path_regret(optimum: Optimum, model: GridModel, path_cells: tuple[tuple[int,
     if not path_cells:
         return Regret(optimum.value_start, None, None, None, False, optimum.markov)
     states = [model.start_full]
-    for x, y in path_cells[1:]:
-        cell = model.cell_index(x, y)
-        options = np.flatnonzero(model.next_full[states[-1]] // N_HEADINGS == cell)
-        options = [a for a in options if model.legal[states[-1] // N_HEADINGS, a]]
-        if not options:
-            raise ValueError(f"path step to {(x, y)} is not a legal move")
-        states.append(int(model.next_full[states[-1], options[0]]))
+    for (x, y), action in zip(path_cells, path_actions(path_cells)):
+        if not model.legal[model.cell_index(x, y), action]:
+            raise ValueError(f"path step from {(x, y)} is not a legal move")
+        states.append(int(model.next_full[states[-1], action]))
     value = discounted_return(optimum.reward, model.next_full, tuple(states), optimum.gamma)
     regret = optimum.value_start - value
     scale = abs(optimum.value_start) or 1.0

@@ -12,11 +12,14 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from planner.algorithms import get_algorithm
 from planner.config import ALGORITHMS, REFERENCES, PlannerConfig
 from planner.metrics import path_metrics
 from planner.model import GridModel, build_model
 from planner.optimum import Optimum, learner_optimum, path_regret
+from planner.protocols import PROTOCOL_FIELDS
 from planner.reference import reference_path
 from planner.train import RunSpec, TrainResult, train_batch
 from worlds import World
@@ -138,6 +141,16 @@ def _result(
     )
 
 
+def _problem(key: tuple[int, PlannerConfig]) -> tuple[int, PlannerConfig]:
+    """The part of a (world, configuration) key that the exact solutions depend on: the
+    references and value iteration search (cell, heading) states whatever the learners' state
+    model, and the protocol changes only how the learners explore and stop."""
+    world_id, config = key
+    default = PlannerConfig()
+    protocol = {name: getattr(default, name) for name in PROTOCOL_FIELDS}
+    return world_id, dataclasses.replace(config, state="cell", protocol=default.protocol, **protocol)
+
+
 @dataclass(frozen=True)
 class PlanRequest:
     world: World
@@ -154,31 +167,31 @@ def plan_many(
     """Plan every request; the learners' runs are spread over ``jobs`` processes (the results do
     not depend on it)."""
     models: dict[tuple[int, PlannerConfig], GridModel] = {}
-    refs: dict[tuple[int, PlannerConfig], _References] = {}
+    refs: dict[tuple[int, PlannerConfig], _References] = {}  # by problem
     keys = []
     for request in requests:
         check_algorithm(request.algo)
         key = (id(request.world), request.config)
         if key not in models:
             models[key] = build_model(request.world, request.config.validate())
-        # The references search (cell, heading) whatever the learners' state model: solve once.
-        ref_key = (id(request.world), dataclasses.replace(request.config, state="cell"))
-        if ref_key not in refs:
-            refs[ref_key] = _references(models[key])
-        refs[key] = refs[ref_key]
+        if _problem(key) not in refs:
+            refs[_problem(key)] = _references(models[key])
         keys.append(key)
     learner_index = [i for i, r in enumerate(requests) if r.algo not in REFERENCES]
     specs = [RunSpec(models[keys[i]], requests[i].algo, requests[i].seed) for i in learner_index]
     trained = dict(zip(learner_index, train_batch(specs, on_run_done, jobs=jobs)))
     optima: dict[tuple[tuple[int, PlannerConfig], str], Optimum] = {}
-    for i in learner_index:  # value iteration once per model and learner
+    q_stars: dict[tuple[tuple[int, PlannerConfig], str], np.ndarray] = {}  # by problem and reward
+    for i in learner_index:
         okey = (keys[i], requests[i].algo)
         if okey not in optima:
-            optima[okey] = learner_optimum(models[keys[i]], requests[i].algo)
+            qkey = (_problem(keys[i]), get_algorithm(requests[i].algo).reward)
+            optima[okey] = learner_optimum(models[keys[i]], requests[i].algo, q_stars.get(qkey))
+            q_stars[qkey] = optima[okey].q
     return [
         _result(
             models[key],
-            refs[key],
+            refs[_problem(key)],
             request.algo,
             request.seed,
             trained.get(i),

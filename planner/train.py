@@ -109,12 +109,6 @@ def greedy_full_path(
     return tuple(states)
 
 
-def greedy_path(model: GridModel, q_table: np.ndarray, obs_of_full: np.ndarray) -> tuple[int, ...] | None:
-    """Cells of the greedy path from the start (see :func:`greedy_full_path`)."""
-    states = greedy_full_path(model, q_table, obs_of_full)
-    return None if states is None else tuple(full // N_HEADINGS for full in states)
-
-
 class ConvergenceTracker:
     """Counts the consecutive episodes after which the greedy result stayed the same.
 
@@ -196,16 +190,14 @@ def greedy_evaluation(
     if full_path is None:
         return None, None, None, None
     path = tuple(f // N_HEADINGS for f in full_path)
-    rows = path_q_rows(model, q_table, obs_of_full, full_path) if config.stop_rule == "path_values" else None
-    value = (
-        discounted_return(reward, model.next_full, full_path, config.gamma)
-        if config.stop_rule == "return"
-        else None
-    )
-    tested = None
-    if config.stop_rule == "path_values" and updates is not None:
+    rows = value = tested = None
+    if config.stop_rule == "return":
+        value = discounted_return(reward, model.next_full, full_path, config.gamma)
+    elif config.stop_rule == "path_values":
         states = np.asarray(full_path, dtype=np.int64)
-        tested = (updates[obs_of_full[states]], model.legal[states // N_HEADINGS])
+        rows = q_table[obs_of_full[states]]  # the Q rows of the learner's states along the path
+        if updates is not None:
+            tested = (updates[obs_of_full[states]], model.legal[states // N_HEADINGS])
     return path, rows, value, tested
 
 
@@ -219,15 +211,6 @@ def discounted_return(
         total += discount * float(reward[here, action])
         discount *= gamma
     return total
-
-
-def path_q_rows(
-    model: GridModel, q_table: np.ndarray, obs_of_full: np.ndarray, path: tuple[int, ...] | None
-) -> np.ndarray | None:
-    """The Q rows [len, 8] of the learner's states along the greedy path (None without a path)."""
-    if path is None:
-        return None
-    return q_table[obs_of_full[np.asarray(path, dtype=np.int64)]]
 
 
 def _cells_xy(model: GridModel, path: tuple[int, ...] | None):

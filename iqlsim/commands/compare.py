@@ -22,7 +22,7 @@ from iqlsim.io import (
     write_text_atomic,
 )
 from iqlsim.options import add_options, from_args, seed
-from iqlsim.physics import driven_paths_figure, median_run_snapshot, physics_report_section, simulate_runs
+from iqlsim.physics import driven_paths_figure, median_run_snapshot, physics_sections, simulate_runs
 from iqlsim.plots import figure_5a, figure_5b, learning_curves_figure
 from iqlsim.report import FIGURE_5A_FILE, FIGURE_5B_FILE, csv_rows, report
 from planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError
@@ -34,29 +34,22 @@ from worlds import resolve_world
 DEFAULT_WORLDS = ("two_walls", "mixed_obstacles")
 
 
-def _split(text: str, option: str, allowed: tuple[str, ...]) -> list[str]:
+def _split(text: str, option: str, allowed: tuple[str, ...], check=None) -> list[str]:
+    """A comma-separated option's items: none empty or twice, each one of ``allowed`` (or, with
+    ``check``, accepted by it: it raises ConfigError naming the fix)."""
     items = [item.strip() for item in text.split(",") if item.strip()]
     if not items:
         raise UsageError(f"{option} is empty: give a comma-separated list from {', '.join(allowed)}")
     for item in items:
-        if item not in allowed:
+        if check is None and item not in allowed:
             raise UsageError(f"{option}: unknown {item!r}; choose from {', '.join(allowed)}")
+        if check is not None:
+            try:
+                check(item)
+            except ConfigError as error:
+                raise UsageError(f"{option}: {error}") from None
     if len(set(items)) != len(items):
         raise UsageError(f"{option} names an item twice: {text}")
-    return items
-
-
-def _protocols(text: str) -> list[str]:
-    items = [item.strip() for item in text.split(",") if item.strip()]
-    if not items:
-        raise UsageError("--protocols is empty: give a comma-separated list such as settled,paper")
-    for item in items:
-        try:
-            parse_protocol(item)
-        except ConfigError as error:
-            raise UsageError(f"--protocols: {error}") from None
-    if len(set(items)) != len(items):
-        raise UsageError(f"--protocols names a protocol twice: {text}")
     return items
 
 
@@ -72,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(
             f"--world names two worlds called the same ({', '.join(names)}): give each world once"
         )
-    protocols = _protocols(args.protocols)
+    protocols = _split(args.protocols, "--protocols", tuple(PROTOCOLS), check=parse_protocol)
     bases = {p: planner_config_from_args(args, exclude=("state",), protocol=p) for p in protocols}
     # What each protocol is recorded as (its name, plus any of its options given explicitly).
     labels = [bases[p].protocol for p in protocols]
@@ -142,17 +135,10 @@ def _simulate(runs, worlds, states, algos, protocols, sim_config, args):
     for run, measured in zip(runs, physics, strict=True):
         run["physics"] = measured
     pictures = {}
-    sections = []
     lines = ["## Snapshots", ""]
     several = len(protocols) > 1
     for protocol in protocols:
         mine_protocol = [r for r in runs if r["protocol"] == protocol]
-        section = physics_report_section(mine_protocol)
-        if several:
-            section = section.replace(
-                "## Physics check (pybullet)", f"## Physics check (pybullet), protocol `{protocol}`", 1
-            )
-        sections.append(section)
         tag = f"{protocol.replace('@', '_w')}_" if several else ""
         for state in states:
             for world in worlds:
@@ -167,7 +153,7 @@ def _simulate(runs, worlds, states, algos, protocols, sim_config, args):
                     name = f"snapshot_{tag}{world.name}_{state}_{algo}.png"
                     pictures[name] = median_run_snapshot(world, mine, sim_config)
                     lines += [f"![{algo}, median run, {world.name}, {state}]({name})", ""]
-    return [*sections, "\n".join(lines)], pictures
+    return [*physics_sections(runs, protocols), "\n".join(lines)], pictures
 
 
 def register(subparsers) -> None:

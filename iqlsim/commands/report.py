@@ -14,7 +14,7 @@ from pathlib import Path
 
 from iqlsim.errors import UsageError
 from iqlsim.io import check_out_dir
-from iqlsim.physics import physics_report_section
+from iqlsim.physics import physics_sections
 from iqlsim.report import TABLE_ORDER, protocol_of
 from planner.config import ALGORITHMS, REFERENCES
 
@@ -101,14 +101,7 @@ def run(args: argparse.Namespace) -> int:
     protocols = _first_seen(protocol_of(r) for r in runs)
     sections: list[str] = []
     if any(r.get("physics") for r in runs):
-        several = len(protocols) > 1
-        for protocol in protocols:
-            section = physics_report_section([r for r in runs if protocol_of(r) == protocol])
-            if several:
-                section = section.replace(
-                    "## Physics check (pybullet)", f"## Physics check (pybullet), protocol `{protocol}`", 1
-                )
-            sections.append(section)
+        sections += physics_sections(runs, protocols)
         pictures = sorted(p.name for p in out.glob("driven_paths_*.png")) + sorted(
             p.name for p in out.glob("snapshot_*.png")
         )
