@@ -11,12 +11,17 @@ Prints, in one run:
   batch steps/s of both on the same runs (the first --loop-runs seeds of every planner and
   world), checking that they learn bit for bit the same thing, and their ratio;
   the wall time of the full Table 1 (the paper's 2 worlds x 4 planners x --runs runs) by the
-  kernel in one process and in --jobs worker processes, and the plain loop's estimated time.
+  kernel in one process and in --jobs worker processes, and the plain loop's estimated time;
+  one run of each planner on a real-sized map (MovingAI's arena, 49x49, 2054 free cells, the
+  default protocol and the budget it derives; the first --map-episodes episodes, so that the
+  plain loop finishes), kernel against loop.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import platform
@@ -29,13 +34,14 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from iqlsim.cli import main as iqlsim_main
 from planner import kernel
 from planner.config import ALGORITHMS
 from planner.model import build_model
 from planner.protocols import protocol_config
 from planner.train import RunSpec, kernel_tables, train_batch, train_run_with_q
 from planner.train_loop import train_one
-from worlds import resolve_world
+from worlds import load_world, resolve_world
 
 WORLDS = ("two_walls", "mixed_obstacles")
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,6 +49,7 @@ REPEATS = 3
 
 _FIRST_CALL = """
 import json, time
+from iqlsim.cli import main as iqlsim_main
 from planner import kernel
 start = time.perf_counter()
 kernel.warm_up()
@@ -78,6 +85,7 @@ def main() -> None:
     parser.add_argument("--state", default="cell", choices=("cell", "cell_heading"))
     parser.add_argument("--protocol", default="paper", help="training protocol (planner/protocols.py)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes for Table 1")
+    parser.add_argument("--map-episodes", type=int, default=20, help="episodes of the real-sized map runs")
     args = parser.parse_args()
 
     print(
@@ -159,6 +167,39 @@ def main() -> None:
         f"the full Table 1 by the plain loop would take about {per_run_loop_s * len(full):.0f} s "
         f"({per_run_loop_s * len(full) / batch_s:,.0f}x the kernel in one process)"
     )
+    _real_sized_map(args.map_episodes)
+
+
+def _real_sized_map(episodes: int) -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        target = Path(folder) / "arena.yaml"
+        with contextlib.redirect_stdout(io.StringIO()):
+            code = iqlsim_main(
+                [
+                    "world",
+                    "import",
+                    str(ROOT / "tests/fixtures/maps/movingai/arena.map"),
+                    "--out",
+                    str(target),
+                ]
+            )
+        assert code == 0, "the arena import failed"
+        world = load_world(target)
+    model = build_model(world, protocol_config("settled", max_episodes=episodes))
+    print(
+        f"one run on {world.name} ({world.width}x{world.height}, {model.budget.free_cells} free cells, settled, "
+        f"episodes cut at {model.config.max_steps} moves; the first {episodes} episodes):"
+    )
+    for algo in ALGORITHMS:
+        spec = RunSpec(model, algo, 0)
+        tables = kernel_tables(model, algo)
+        kernel_s = min(_timed(train_run_with_q, spec, tables)[1] for _ in range(REPEATS))
+        slow, loop_s = _timed(train_one, spec)
+        fast = train_run_with_q(spec, tables)[0]
+        print(
+            f"  {algo:6s} {fast.total_steps:8d} steps: kernel {_rate(fast.total_steps, kernel_s)}, plain loop "
+            f"{_rate(fast.total_steps, loop_s)}; kernel {loop_s / kernel_s:,.0f}x faster; identical results: {fast == slow}"
+        )
 
 
 if __name__ == "__main__":

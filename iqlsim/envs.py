@@ -4,13 +4,8 @@ from __future__ import annotations
 
 import gymnasium
 
-from planner.config import PlannerConfig
-
 GRID_ENV_ID = "iqlsim/Grid-v0"
 DIFFDRIVE_ENV_ID = "iqlsim/DiffDrive-v0"
-
-#: Grid episodes are cut after as many moves as the learners' own episodes (PlannerConfig).
-GRID_MAX_EPISODE_STEPS = PlannerConfig().max_steps
 
 
 def register_envs() -> None:
@@ -19,7 +14,8 @@ def register_envs() -> None:
         gymnasium.register(
             id=GRID_ENV_ID,
             entry_point="planner.grid_env:GridEnv",
-            max_episode_steps=GRID_MAX_EPISODE_STEPS,
+            # None: the env truncates itself after the learners' episode budget on its world.
+            max_episode_steps=None,
         )
     if DIFFDRIVE_ENV_ID not in registered:
         gymnasium.register(

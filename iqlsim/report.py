@@ -29,7 +29,7 @@ from iqlsim.stats import (
     family_verdicts,
     mean_sd,
 )
-from planner.config import REFERENCES
+from planner.config import ALGORITHMS, REFERENCES
 
 ALGO_LABELS = {
     "cql": "CQL",
@@ -681,6 +681,24 @@ def _protocol_config(runs: Sequence[dict[str, Any]], protocol: str) -> dict[str,
     return next((r["config"] for r in runs if r["algo"] not in REFERENCES and protocol_of(r) == protocol), {})
 
 
+def _budgets(runs: Sequence[dict[str, Any]]) -> str:
+    """The episode limits and cuts the runs trained with, by world (the budgets follow the map)."""
+    limits: dict[tuple[str, int, int], set[str]] = {}
+    for r in runs:
+        c = r.get("config", {})
+        if "max_episodes" in c and r.get("algo") in ALGORITHMS:
+            limits.setdefault((r["world"], c["max_episodes"], c.get("max_steps", "?")), set()).add(
+                r.get("protocol", "?")
+            )
+    if not limits:
+        return "at most ? episodes"
+    parts = [
+        f"{episodes} episodes of up to {steps} moves on {world} ({', '.join(sorted(protocols))})"
+        for (world, episodes, steps), protocols in sorted(limits.items())
+    ]
+    return "at most " + "; ".join(parts) + " (derived from the map unless given: docs/planner.md, Budgets)"
+
+
 def _per_protocol(configs: dict[str, dict[str, Any]], key: str) -> str:
     values = {p: c.get(key, "?") for p, c in configs.items()}
     if len({repr(v) for v in values.values()}) <= 1:
@@ -730,7 +748,7 @@ def report(
         "",
         f"**Convergence**: the first episode after which the greedy path from the start reaches the goal and "
         f"stays the same for K = {_per_protocol(configs, 'convergence_window')} consecutive episodes (that episode "
-        f"included), at most {_per_protocol(configs, 'max_episodes')} episodes; *episodes* is that first episode. "
+        f"included), {_budgets(runs)}; *episodes* is that first episode. "
         "*Length* counts a diagonal move as sqrt 2 cells; *clearance* is the Euclidean distance in cells from a "
         "path cell to the nearest obstacle cell (the border counting as obstacles); *IQL cost* is the path's cost "
         "under IQL's reward (length, Alg. 4's turn and near-obstacle costs); *over shortest* and *over optimal* "

@@ -92,8 +92,20 @@ class PlannerConfig:
         "probability that an episode starts at a uniformly drawn free cell instead of the start (exploring "
         "starts; 0: every episode starts at the start, as in the paper)",
     )
-    max_episodes: int = _f(5000, "a run that has not converged after this many episodes stops, unconverged")
-    max_steps: int = _f(1000, "an episode is cut (truncated, not terminal) after this many moves")
+    max_episodes: int = _f(
+        0,
+        "a run that has not converged after this many episodes stops, unconverged (0: from the map, "
+        "episodes_per_move per move of the start-goal route, planner/budget.py)",
+    )
+    episodes_per_move: float = _f(
+        200.0, "max_episodes 0: episodes allowed per move of the route from start to goal (at least 25 moves)"
+    )
+    max_steps: int = _f(
+        0,
+        "an episode is cut (truncated, not terminal) after this many moves (0: from the map, "
+        "steps_per_free_cell per free cell, at least 1000)",
+    )
+    steps_per_free_cell: float = _f(8.0, "max_steps 0: moves an episode may take per free cell of the map")
     convergence_window: int = _f(
         30, "K: converged once the greedy path reaches the goal unchanged K episodes running"
     )
@@ -141,9 +153,15 @@ class PlannerConfig:
             raise bad("temperature_decay", "must be in (0, 1]")
         if not (0.0 < self.nn_decay < 1.0):
             raise bad("nn_decay", "must be in (0, 1)")
-        for name in ("heuristic_tries", "max_episodes", "max_steps", "convergence_window"):
+        for name in ("heuristic_tries", "convergence_window"):
             if getattr(self, name) < 1:
                 raise bad(name, "must be a whole number of at least 1")
+        for name in ("max_episodes", "max_steps"):
+            if getattr(self, name) < 0:
+                raise bad(name, "must be a whole number >= 0 (0 derives it from the map)")
+        for name in ("episodes_per_move", "steps_per_free_cell"):
+            if not (0.0 < getattr(self, name) <= MAX_COUNT):
+                raise bad(name, f"must be a number in (0, {MAX_COUNT:,}]")
         for name in ("max_episodes", "max_steps", "convergence_window"):
             if getattr(self, name) > MAX_COUNT:
                 raise bad(name, f"must be at most {MAX_COUNT:,}")

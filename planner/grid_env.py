@@ -41,8 +41,9 @@ class GridEnv(gym.Env):
     The world's start cell, with no previous move.
 
     ## Episode End
-    Terminated on reaching the goal. Truncated after ``max_episode_steps`` moves (registered
-    with the env id ``iqlsim/Grid-v0``).
+    Terminated on reaching the goal. Truncated after as many moves as the learners' episodes
+    on this world (``config.max_steps``; 0, the default, derives it from the map:
+    :mod:`planner.budget`), available as ``env.unwrapped.max_steps``.
 
     ## Arguments
     ``world`` (a :class:`worlds.World`, a world file path or a bundled name; default
@@ -70,7 +71,9 @@ class GridEnv(gym.Env):
         self.observation_space = spaces.Discrete(self.model.n_obs(self.config.state))
         self.action_space = spaces.Discrete(len(ACTION_NAMES))
         self.render_mode = render_mode
+        self.max_steps = self.model.config.max_steps
         self._full = self.model.start_full
+        self._moves = 0
         self._trail: list[tuple[int, int]] = []
 
     def _info(self) -> dict[str, Any]:
@@ -80,6 +83,7 @@ class GridEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._full = self.model.start_full
+        self._moves = 0
         self._trail = [self.world.start]
         return int(self._obs_of_full[self._full]), self._info()
 
@@ -90,10 +94,12 @@ class GridEnv(gym.Env):
         reward = float(self._reward[self._full, action])
         self._full = int(self.model.next_full[self._full, action])
         terminated = bool(self.model.is_goal_full[self._full])
+        self._moves += 1
+        truncated = not terminated and self._moves >= self.max_steps
         info = self._info()
         if info["cell"] != self._trail[-1]:
             self._trail.append(info["cell"])
-        return int(self._obs_of_full[self._full]), reward, terminated, False, info
+        return int(self._obs_of_full[self._full]), reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode == "rgb_array":

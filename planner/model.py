@@ -11,12 +11,14 @@ Everything a learner, the gymnasium env or the reference needs is a table lookup
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from planner.budget import Budget, map_budget
 from planner.config import PlannerConfig
 from worlds import MOVES, N_ACTIONS, World
 from worlds.lattice import legal_moves
@@ -83,6 +85,7 @@ class GridModel:
     heuristic_actions: np.ndarray  # [C, 3] Alg. 1's three actions towards the goal
     start_full: int
     goal_cell: int
+    budget: Budget  # the training budget in ``config``, and what it was derived from
 
     @property
     def n_cells(self) -> int:
@@ -132,7 +135,10 @@ def heuristic_actions(x: int, y: int, goal: tuple[int, int]) -> tuple[int, int, 
 
 
 def build_model(world: World, config: PlannerConfig) -> GridModel:
-    """Precompute every table of ``world`` once."""
+    """Precompute every table of ``world`` once. The model's configuration has the training
+    budget filled in (:func:`planner.budget.map_budget`: 0 means "from the map")."""
+    budget = map_budget(world, config)
+    config = dataclasses.replace(config, max_steps=budget.max_steps, max_episodes=budget.max_episodes)
     width, height = world.width, world.height
     n_cells = width * height
     cells = np.arange(n_cells)
@@ -182,4 +188,5 @@ def build_model(world: World, config: PlannerConfig) -> GridModel:
         heuristic_actions=heuristic,
         start_full=(world.start[1] * width + world.start[0]) * N_HEADINGS + NO_HEADING,
         goal_cell=goal_cell,
+        budget=budget,
     )

@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from planner.algorithms import get_algorithm
 from planner.metrics import path_actions
@@ -41,7 +42,9 @@ class Optimum:
     q: np.ndarray  # [F, 8] Q* over full (cell, heading) states
     value_start: float  # V*(start)
     markov: bool  # False when the learner's own state cannot express the reward (IQL on cells)
-    path_cells: tuple[int, ...]  # the optimum's own greedy path (ties to the lowest action)
+    #: The optimum's own greedy path (ties to the lowest action); None when the optimum does not
+    #: go to the goal at all (below).
+    path_cells: tuple[int, ...] | None
     gamma: float
     reward: np.ndarray  # [F, 8] the reward it optimises
 
@@ -51,27 +54,80 @@ def value_iteration(
     reward: np.ndarray,
     is_goal: np.ndarray,
     gamma: float,
+    start: int,
     epsilon_soft: float = 0.0,
     max_iterations: int = 1_000_000,
 ) -> np.ndarray:
     """Q* of a deterministic tabular MDP: Q(s, a) = r(s, a) + gamma * V(s'), V(goal) = 0.
 
-    ``epsilon_soft`` > 0 gives instead the fixed point of SARSA under an epsilon-greedy policy
-    with that exploration (V = (1 - eps) max Q + eps mean Q), the optimum among such policies.
+    Jacobi sweeps until no entry moves by more than :data:`VI_TOLERANCE`, compiled (numba) for
+    the optimum itself, over the states reachable from ``start`` only (a free cell's values
+    never depend on a state it cannot reach; a ROS map is mostly walls and unknown space, and
+    the other rows stay 0); the same sums in the same order as numpy's whole-array form, which
+    a test holds it to, bit for bit. ``epsilon_soft`` > 0 gives instead the fixed point of SARSA
+    under an epsilon-greedy policy with that exploration (V = (1 - eps) max Q + eps mean Q),
+    the optimum among such policies (numpy; used by the docs' comparison only).
     """
+    terminal = np.ascontiguousarray(is_goal, dtype=np.bool_)
+    if not epsilon_soft:
+        next_full = np.ascontiguousarray(next_full, dtype=np.int64)
+        q = _jacobi(
+            next_full,
+            np.ascontiguousarray(reward, dtype=np.float64),
+            terminal,
+            reachable_states(next_full, start),
+            float(gamma),
+            VI_TOLERANCE,
+            max_iterations,
+        )
+        if q is None:
+            raise RuntimeError("value iteration did not settle")  # gamma < 1 rules this out
+        return q
     q = np.zeros(reward.shape)
-    terminal = is_goal.astype(bool)
     for _ in range(max_iterations):
-        value = q.max(axis=1)
-        if epsilon_soft:
-            value = (1.0 - epsilon_soft) * value + epsilon_soft * q.mean(axis=1)
+        value = (1.0 - epsilon_soft) * q.max(axis=1) + epsilon_soft * q.mean(axis=1)
         value[terminal] = 0.0
         updated = reward + gamma * value[next_full]
         change = np.abs(updated - q).max()
         q = updated
         if change <= VI_TOLERANCE:
             return q
-    raise RuntimeError("value iteration did not settle")  # gamma < 1 rules this out
+    raise RuntimeError("value iteration did not settle")
+
+
+def reachable_states(next_full: np.ndarray, start: int) -> np.ndarray:
+    """The states reachable from ``start`` through ``next_full`` [F, 8], in increasing order."""
+    reached = np.zeros(next_full.shape[0], dtype=bool)
+    reached[start] = True
+    frontier = np.array([start])
+    while frontier.size:
+        targets = np.unique(next_full[frontier])
+        frontier = targets[~reached[targets]]
+        reached[frontier] = True
+    return np.flatnonzero(reached)
+
+
+@njit(cache=True)
+def _jacobi(next_full, reward, terminal, states, gamma, tolerance, max_iterations):
+    n_actions = reward.shape[1]
+    q = np.zeros(reward.shape)
+    updated = np.zeros(reward.shape)
+    value = np.zeros(reward.shape[0])
+    for _ in range(max_iterations):
+        for s in states:
+            best = q[s, 0]
+            for a in range(1, n_actions):
+                best = max(best, q[s, a])
+            value[s] = 0.0 if terminal[s] else best
+        change = 0.0
+        for s in states:
+            for a in range(n_actions):
+                updated[s, a] = reward[s, a] + gamma * value[next_full[s, a]]
+                change = max(change, abs(updated[s, a] - q[s, a]))
+        q, updated = updated, q
+        if change <= tolerance:
+            return q
+    return None
 
 
 def learner_optimum(model: GridModel, algo: str, q_star: np.ndarray | None = None) -> Optimum:
@@ -83,15 +139,21 @@ def learner_optimum(model: GridModel, algo: str, q_star: np.ndarray | None = Non
     algorithm = get_algorithm(algo)
     reward = model.reward(algorithm.reward)
     gamma = model.config.gamma
-    q = value_iteration(model.next_full, reward, model.is_goal_full, gamma) if q_star is None else q_star
+    if q_star is None:
+        q_star = value_iteration(model.next_full, reward, model.is_goal_full, gamma, model.start_full)
+    q = q_star
     identity = np.arange(model.n_full)
+    # The goal is reachable (the loader checks), but the optimum need not go there: on a long
+    # route the discounted goal reward (goal_reward * gamma^moves) can be worth less than the
+    # turn and near-obstacle costs that circling in open space avoids (IQL's reward, gamma
+    # 0.95, routes of about 110 moves and more). Its greedy path then circles: None.
     path = greedy_full_path(model, q, identity)
-    assert path is not None  # the loader guarantees a reachable goal; Q* reaches it
     by_heading = reward.reshape(model.n_cells, N_HEADINGS, -1)
     reward_ignores_heading = bool(np.all(by_heading == by_heading[:, :1, :]))
     markov = model.config.state == "cell_heading" or reward_ignores_heading
     value_start = float(q[model.start_full].max())
-    return Optimum(q, value_start, markov, tuple(p // N_HEADINGS for p in path), gamma, reward)
+    cells = None if path is None else tuple(p // N_HEADINGS for p in path)
+    return Optimum(q, value_start, markov, cells, gamma, reward)
 
 
 @dataclass(frozen=True)
@@ -104,10 +166,12 @@ class Regret:
     relative_regret: float | None  # regret / |V*(start)|
     optimal: bool
     markov: bool
+    optimum_reaches_goal: bool  # False: the exact optimum circles rather than reach the goal
 
     def to_dict(self) -> dict[str, float | bool | None]:
         return {
             "optimum_return": self.optimum_return,
+            "optimum_reaches_goal": self.optimum_reaches_goal,
             "path_return": self.path_return,
             "regret": self.regret,
             "relative_regret": self.relative_regret,
@@ -120,7 +184,9 @@ def path_regret(optimum: Optimum, model: GridModel, path_cells: tuple[tuple[int,
     """The regret of a path given as cells (the greedy path a run reports), replayed in the full
     model from the start with no heading, under the optimum's reward and gamma."""
     if not path_cells:
-        return Regret(optimum.value_start, None, None, None, False, optimum.markov)
+        return Regret(
+            optimum.value_start, None, None, None, False, optimum.markov, optimum.path_cells is not None
+        )
     states = [model.start_full]
     for (x, y), action in zip(path_cells, path_actions(path_cells)):
         if not model.legal[model.cell_index(x, y), action]:
@@ -136,4 +202,5 @@ def path_regret(optimum: Optimum, model: GridModel, path_cells: tuple[tuple[int,
         regret / scale,
         bool(regret <= OPTIMAL_ATOL),
         optimum.markov,
+        optimum.path_cells is not None,
     )

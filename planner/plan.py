@@ -21,7 +21,7 @@ from planner.model import GridModel, build_model
 from planner.optimum import Optimum, learner_optimum, path_regret
 from planner.protocols import PROTOCOL_FIELDS
 from planner.reference import reference_path
-from planner.train import RunSpec, TrainResult, train_batch
+from planner.train import RunSpec, TrainProgress, TrainResult, train_batch
 from worlds import World
 from worlds.world import portable_source
 
@@ -47,7 +47,8 @@ class PlanResult:
     metrics: dict[str, float | int] | None
     gaps: dict[str, float] | None
     regret: dict[str, Any] | None  # against the exact optimum of the learner's own MDP
-    config: dict[str, Any]
+    config: dict[str, Any]  # the budget filled in (planner.budget)
+    budget: dict[str, Any]  # the budget and what it was derived from
     steps_per_episode: tuple[int, ...] = field(repr=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -68,6 +69,7 @@ class PlanResult:
             "gaps": self.gaps,
             "regret": self.regret,
             "config": self.config,
+            "budget": self.budget,
             "steps_per_episode": list(self.steps_per_episode),
         }
 
@@ -137,6 +139,7 @@ def _result(
         gaps=gaps,
         regret=regret,
         config=config.to_dict(),
+        budget=model.budget.to_dict(),
         steps_per_episode=curve,
     )
 
@@ -163,9 +166,11 @@ def plan_many(
     requests: Sequence[PlanRequest],
     on_run_done: Callable[[int, TrainResult], None] | None = None,
     jobs: int = 1,
+    progress: Callable[[int, TrainProgress], None] | None = None,
 ) -> list[PlanResult]:
     """Plan every request; the learners' runs are spread over ``jobs`` processes (the results do
-    not depend on it)."""
+    not depend on it). ``on_run_done`` and ``progress`` are :func:`planner.train.train_batch`'s,
+    their index counting the learners' requests only (references are not trained)."""
     models: dict[tuple[int, PlannerConfig], GridModel] = {}
     refs: dict[tuple[int, PlannerConfig], _References] = {}  # by problem
     keys = []
@@ -179,7 +184,7 @@ def plan_many(
         keys.append(key)
     learner_index = [i for i, r in enumerate(requests) if r.algo not in REFERENCES]
     specs = [RunSpec(models[keys[i]], requests[i].algo, requests[i].seed) for i in learner_index]
-    trained = dict(zip(learner_index, train_batch(specs, on_run_done, jobs=jobs)))
+    trained = dict(zip(learner_index, train_batch(specs, on_run_done, jobs=jobs, progress=progress)))
     optima: dict[tuple[tuple[int, PlannerConfig], str], Optimum] = {}
     q_stars: dict[tuple[tuple[int, PlannerConfig], str], np.ndarray] = {}  # by problem and reward
     for i in learner_index:
@@ -201,6 +206,14 @@ def plan_many(
     ]
 
 
-def plan(world: World, algo: str, seed: int, config: PlannerConfig) -> PlanResult:
-    """Plan one run of ``algo`` on ``world``."""
-    return plan_many([PlanRequest(world, algo, seed, config)])[0]
+def plan(
+    world: World,
+    algo: str,
+    seed: int,
+    config: PlannerConfig,
+    progress: Callable[[TrainProgress], None] | None = None,
+) -> PlanResult:
+    """Plan one run of ``algo`` on ``world``; ``progress`` reports on its training
+    (:func:`planner.train.train_run_with_q`; never called for a reference)."""
+    report = None if progress is None else (lambda _index, state: progress(state))
+    return plan_many([PlanRequest(world, algo, seed, config)], progress=report)[0]

@@ -35,7 +35,8 @@ _PAPER: dict[str, Any] = dict(
     convergence_window=10,
     stop_rule="path",
     value_tolerance=0.05,
-    max_episodes=1000,
+    max_episodes=0,
+    episodes_per_move=40.0,
 )
 PROTOCOL_FIELDS = tuple(_PAPER)
 

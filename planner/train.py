@@ -25,10 +25,11 @@ those K. It then stops training.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import NamedTuple
 
 import numpy as np
@@ -213,6 +214,52 @@ def discounted_return(
     return total
 
 
+class TrainProgress(NamedTuple):
+    """How far a run has got, as :func:`train_run_with_q` reports it while it trains."""
+
+    episodes: int  # episodes finished
+    max_episodes: int  # the run's episode limit
+    total_steps: int  # moves made so far, over all episodes
+    greedy_length_cells: float | None  # the greedy path after the last episode; None: it fails
+    stable_episodes: int  # consecutive episodes the stop rule has judged the same, of ``window``
+    window: int  # the convergence window K
+    done: bool  # the run has finished (converged or at its limit): the last report
+
+
+#: The shortest wall-clock time between two progress reports of a run (s). The clock is read
+#: only when the kernel returns for new draws (every DRAW_CHUNK_BLOCKS * DRAW_BLOCK_STEPS
+#: steps) or exploring starts, never per step.
+PROGRESS_INTERVAL_S = 0.2
+
+
+def _greedy_length_cells(model: GridModel, cells: np.ndarray) -> float:
+    xs, ys = cells % model.world.width, cells // model.world.width
+    return float(np.hypot(np.diff(xs), np.diff(ys)).sum())
+
+
+def _progress_report(model, config, carry, tracked, q, obs_of_full, done: bool) -> TrainProgress:
+    """What the kernel's state says about the run (read only: reporting changes nothing)."""
+    run = carry[0]
+    episode = int(run["episode"])
+    finished = episode if done else episode - 1  # ``episode`` is the one under way until DONE
+    length = None
+    if config.stop_rule == "return":  # this rule tracks no path: trace the Q-table's greedy one
+        full_path = greedy_full_path(model, q, obs_of_full) if finished > 0 else None
+        if full_path is not None:
+            length = _greedy_length_cells(model, np.asarray(full_path) // N_HEADINGS)
+    elif int(run["tracked_length"]) >= 0:  # the cells of the greedy path after the last episode
+        length = _greedy_length_cells(model, tracked[: int(run["tracked_length"])])
+    return TrainProgress(
+        episodes=finished,
+        max_episodes=int(config.max_episodes),
+        total_steps=int(run["total_steps"]),
+        greedy_length_cells=length,
+        stable_episodes=int(run["count"]),
+        window=int(config.convergence_window),
+        done=done,
+    )
+
+
 def _cells_xy(model: GridModel, path: tuple[int, ...] | None):
     return None if path is None else tuple(model.cell_xy(c) for c in path)
 
@@ -276,11 +323,16 @@ def _schedules(
 
 
 def train_run_with_q(
-    spec: RunSpec, tables: KernelTables | None = None, buffers: dict[int, np.ndarray] | None = None
+    spec: RunSpec,
+    tables: KernelTables | None = None,
+    buffers: dict[int, np.ndarray] | None = None,
+    progress: Callable[[TrainProgress], None] | None = None,
 ) -> tuple[TrainResult, np.ndarray]:
     """Train one run in the kernel; its result and final Q-table [n_obs, 8], bit for bit those
     of :func:`planner.train_loop.train_one_with_q`. ``tables`` and ``buffers`` (draw buffers by
-    row width) may be shared by the runs of one model and algorithm."""
+    row width) may be shared by the runs of one model and algorithm. ``progress`` is called
+    with a :class:`TrainProgress` at most every :data:`PROGRESS_INTERVAL_S` while the run
+    trains, and once when it is done; the result is the same with or without it."""
     model, config = spec.model, spec.model.config
     algorithm = get_algorithm(spec.algo)
     if tables is None:
@@ -317,6 +369,7 @@ def train_run_with_q(
     reference_counts = np.zeros((n_full, q.shape[1]), dtype=np.int64)
     visited = np.zeros(n_full, dtype=np.bool_)
     cumulative = np.zeros(q.shape[1])
+    next_report = time.monotonic() + PROGRESS_INTERVAL_S
     while True:
         status = kernel.train_run(
             tables.next_full,
@@ -360,7 +413,12 @@ def train_run_with_q(
         else:
             starts = episode_starts.draw(START_CHUNK_EPISODES)
             carry["start_row"] = 0
+        if progress is not None and time.monotonic() >= next_report:
+            progress(_progress_report(model, config, carry, tracked, q, tables.obs_of_full, done=False))
+            next_report = time.monotonic() + PROGRESS_INTERVAL_S
 
+    if progress is not None:
+        progress(_progress_report(model, config, carry, tracked, q, tables.obs_of_full, done=True))
     run = carry[0]
     episode, converged, length = int(run["episode"]), bool(run["converged"]), int(run["path_length"])
     cells = None if length < 0 else tuple(int(full) // N_HEADINGS for full in path[:length])
@@ -381,11 +439,14 @@ def train_batch(
     specs: Sequence[RunSpec],
     on_run_done: Callable[[int, TrainResult], None] | None = None,
     jobs: int = 1,
+    progress: Callable[[int, TrainProgress], None] | None = None,
 ) -> list[TrainResult]:
     """Train every run of ``specs`` to convergence (or its episode limit); results in the order
     of ``specs``. ``jobs`` > 1 shares the runs out to that many worker processes: the results
     are the same whatever ``jobs`` is, and ``on_run_done(index, result)`` is still called here,
-    as each run's result arrives."""
+    as each run's result arrives. ``progress(index, TrainProgress)`` reports on the run under
+    way (:func:`train_run_with_q`), in this process only: worker processes report nothing
+    before a run is done."""
     if jobs > 1 and len(specs) > 1:
         return _train_in_workers(specs, on_run_done, jobs)
     tables: dict[tuple[int, str], KernelTables] = {}
@@ -395,7 +456,8 @@ def train_batch(
         key = (id(spec.model), spec.algo)
         if key not in tables:
             tables[key] = kernel_tables(spec.model, spec.algo)
-        result = train_run_with_q(spec, tables[key], buffers)[0]
+        report = None if progress is None else partial(progress, index)
+        result = train_run_with_q(spec, tables[key], buffers, report)[0]
         results.append(result)
         if on_run_done is not None:
             on_run_done(index, result)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.config import SimConfig
-from sim.kinematics import wheel_speeds_from_twist, wrap_angle
+from sim.kinematics import clip, wheel_speeds_from_twist, wrap_angle
 
 
 def suffix_lengths_m(waypoints_m: np.ndarray) -> np.ndarray:
@@ -131,19 +131,17 @@ class PDFollower:
         v = cfg.distance_kp * distance_error + cfg.distance_kd * distance_rate
         if approaching:
             omega = 0.0
-            v = 0.0 if distance_error == 0.0 else float(np.clip(v, -cfg.max_speed_mps, cfg.max_speed_mps))
+            v = 0.0 if distance_error == 0.0 else clip(v, -cfg.max_speed_mps, cfg.max_speed_mps)
         else:
             # Drive only as fast as the heading allows: turn on the spot at 90 degrees or more.
-            v = float(np.clip(v, 0.0, cfg.max_speed_mps)) * max(0.0, math.cos(heading_error))
-        omega = float(np.clip(omega, -cfg.max_omega_radps, cfg.max_omega_radps))
+            v = clip(v, 0.0, cfg.max_speed_mps) * max(0.0, math.cos(heading_error))
+        omega = clip(omega, -cfg.max_omega_radps, cfg.max_omega_radps)
 
-        v = self._v_mps + float(np.clip(v - self._v_mps, -cfg.max_accel_mps2 * dt, cfg.max_accel_mps2 * dt))
-        omega = self._omega_radps + float(
-            np.clip(
-                omega - self._omega_radps,
-                -cfg.max_angular_accel_radps2 * dt,
-                cfg.max_angular_accel_radps2 * dt,
-            )
+        v = self._v_mps + clip(v - self._v_mps, -cfg.max_accel_mps2 * dt, cfg.max_accel_mps2 * dt)
+        omega = self._omega_radps + clip(
+            omega - self._omega_radps,
+            -cfg.max_angular_accel_radps2 * dt,
+            cfg.max_angular_accel_radps2 * dt,
         )
         left, right = wheel_speeds_from_twist(v, omega, cfg.wheel_radius_m, cfg.track_width_m)
         # The wheels cannot spin faster than the top speed allows; scaling both keeps the
@@ -175,5 +173,5 @@ class PDFollower:
         # only stores torque the motor cannot give, to be paid back later as overshoot.
         if abs(unsaturated) > limit and math.copysign(1.0, error) == math.copysign(1.0, unsaturated):
             integral = self._integral_nm[wheel]
-        self._integral_nm[wheel] = float(np.clip(integral, -limit, limit))
-        return float(np.clip(cfg.wheel_speed_kp * error + self._integral_nm[wheel], -limit, limit))
+        self._integral_nm[wheel] = clip(integral, -limit, limit)
+        return clip(cfg.wheel_speed_kp * error + self._integral_nm[wheel], -limit, limit)

@@ -15,6 +15,12 @@ if TYPE_CHECKING:
     import numpy as np
 
 
+def clip(value: float, low: float, high: float) -> float:
+    """``float(np.clip(value, low, high))`` for one number, the same result (NaN and the sign of
+    zero included), without numpy's per-call cost, which showed at 30 calls per control step."""
+    return min(max(float(value), low), high)
+
+
 def wrap_angle(angle_rad: float | np.ndarray) -> float | np.ndarray:
     """The angle in [-pi, pi); works on floats and numpy arrays alike."""
     return (angle_rad + math.pi) % (2 * math.pi) - math.pi

@@ -10,7 +10,6 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-import numpy as np
 import pybullet
 
 from sim.config import SimConfig
@@ -91,6 +90,7 @@ class Robot:
         # pybullet's "base position" is the base's centre of mass, not the URDF link origin (the
         # axle midpoint); keep the offset to convert, since the chassis mass sits behind the axle.
         self._com_offset = client.getDynamicsInfo(self.body, -1)[3]
+        self._com_to_origin = client.invertTransform(self._com_offset, [0.0, 0.0, 0.0, 1.0])
         names = {
             client.getJointInfo(self.body, j)[1].decode(): j for j in range(client.getNumJoints(self.body))
         }
@@ -121,12 +121,18 @@ class Robot:
             targetVelocities=[0.0, 0.0],
             forces=[0.0, 0.0],
         )
+        # Called at every physics or control step: BulletClient builds a new partial at every
+        # attribute look-up, so bind them once.
+        self._set_motors = client.setJointMotorControlArray
+        self._get_pose = client.getBasePositionAndOrientation
+        self._get_velocity = client.getBaseVelocity
+        self._get_joint_states = client.getJointStates
+        self._multiply_transforms = client.multiplyTransforms
+        self._euler = client.getEulerFromQuaternion
 
     def apply_torques(self, left_nm: float, right_nm: float) -> None:
         """Torque for the next physics step only: pybullet clears TORQUE_CONTROL after each step."""
-        self.client.setJointMotorControlArray(
-            self.body, self.wheel_joints, pybullet.TORQUE_CONTROL, forces=[left_nm, right_nm]
-        )
+        self._set_motors(self.body, self.wheel_joints, pybullet.TORQUE_CONTROL, forces=[left_nm, right_nm])
 
     def place(self, x_m: float, y_m: float, yaw_rad: float) -> None:
         """Put the robot at a pose, at rest (for rendering a recorded trace, not for physics)."""
@@ -137,22 +143,22 @@ class Robot:
         self.client.resetBasePositionAndOrientation(self.body, com, orientation)
 
     def state(self) -> RobotState:
-        client = self.client
-        com, orientation = client.getBasePositionAndOrientation(self.body)
-        inverse = client.invertTransform(self._com_offset, [0.0, 0.0, 0.0, 1.0])
-        position, _ = client.multiplyTransforms(com, orientation, *inverse)
-        linear, angular = client.getBaseVelocity(self.body)
-        yaw = client.getEulerFromQuaternion(orientation)[2]
-        # The axle midpoint's velocity: the centre of mass's, less the part due to rotation.
-        arm = np.subtract(position, com)
-        linear = np.asarray(linear) + np.cross(angular, arm)
-        left, right = client.getJointStates(self.body, self.wheel_joints)
+        com, orientation = self._get_pose(self.body)
+        position, _ = self._multiply_transforms(com, orientation, *self._com_to_origin)
+        (vx, vy, _), (wx, wy, wz) = self._get_velocity(self.body)
+        yaw = self._euler(orientation)[2]
+        # The axle midpoint's velocity: the centre of mass's plus omega x arm (written out: at
+        # every control step np.cross costs more than the rest of the read-back).
+        ax, ay, az = position[0] - com[0], position[1] - com[1], position[2] - com[2]
+        vx += wy * az - wz * ay
+        vy += wz * ax - wx * az
+        left, right = self._get_joint_states(self.body, self.wheel_joints)
         return RobotState(
             x_m=position[0],
             y_m=position[1],
             yaw_rad=yaw,
-            v_mps=linear[0] * math.cos(yaw) + linear[1] * math.sin(yaw),
-            omega_radps=angular[2],
+            v_mps=vx * math.cos(yaw) + vy * math.sin(yaw),
+            omega_radps=wz,
             wheel_left_radps=left[1],
             wheel_right_radps=right[1],
         )

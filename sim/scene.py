@@ -1,10 +1,16 @@
 """A world file as a pybullet scene: floor, obstacle boxes (runs of cells merged), walled border.
 
 Headless (``DIRECT``), fixed time step and solver iterations, deterministic overlapping pairs;
-every call names its client, so several scenes can live in one process. Obstacles are one static
-body per merged rectangle rather than one compound body: pybullet's closest-point query on a
-compound shape reports only its first 16 children, not the nearest, which would make the
-clearance wrong.
+every call names its client, so several scenes can live in one process.
+
+The obstacle rectangles are grouped into tiles of ``TILE_CELLS`` x ``TILE_CELLS`` cells, each tile
+one static rigid body whose compound shape holds its boxes, so that a big world costs the
+physics a few bodies rather than thousands: the step time grew with the number of static
+bodies (0.058x real time with 12 000 of them), while a compound's boxes are only visited near
+the robot. The compound is loaded from a generated URDF, because ``createCollisionShapeArray``
+keeps only the first 16 shapes it is given. The clearance is not asked of the tiles: pybullet
+measures the chassis against a free-standing box shape of each nearby rectangle, found by
+:class:`sim.footprint_index.FootprintIndex` (docs/simulation.md).
 """
 
 from __future__ import annotations
@@ -12,13 +18,16 @@ from __future__ import annotations
 import math
 import os
 import sys
-from dataclasses import dataclass
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
 from sim.config import SimConfig
+from sim.footprint_index import FootprintIndex, point_rectangle_distances
 from worlds import World
 
 FLOOR_RGBA = (0.86, 0.86, 0.84, 1.0)
@@ -26,8 +35,25 @@ OBSTACLE_RGBA = (0.55, 0.36, 0.24, 1.0)
 WALL_RGBA = (0.42, 0.42, 0.46, 1.0)
 GRAVITY_MPS2 = 9.81
 # Collision groups: the robot's wheel spheres meet only the floor (sim/assets/diffdrive.urdf).
-FLOOR_GROUP, OBSTACLE_GROUP, ROBOT_GROUP, WHEEL_GROUP = 1, 2, 4, 8
-ALL_GROUPS = FLOOR_GROUP | OBSTACLE_GROUP | ROBOT_GROUP | WHEEL_GROUP
+# Group 1 is Bullet's default filter group, the one ray tests belong to; no body takes it.
+RAY_GROUP, FLOOR_GROUP, OBSTACLE_GROUP, ROBOT_GROUP, WHEEL_GROUP = 1, 2, 4, 8, 16
+ALL_GROUPS = RAY_GROUP | FLOOR_GROUP | OBSTACLE_GROUP | ROBOT_GROUP | WHEEL_GROUP
+# Obstacles and walls meet the robot's chassis and caster (and rays) only: static against static
+# (the floor, each other) would make Bullet generate a box-on-plane contact for every box at
+# every step, and the wheel spheres stick out past the chassis (sim/assets/diffdrive.urdf).
+OBSTACLE_MASK = RAY_GROUP | ROBOT_GROUP
+# pybullet's default filter mode lets a pair collide if *either* side's mask takes the other's
+# group; 0 makes it *both*, the meaning the groups above are written for.
+FILTER_GROUP_A_MASK_B_AND_GROUP_B_MASK_A = 0
+#: Obstacle rectangles are grouped by the tile of this many cells square that holds their centre.
+#: Measured on a random 256 x 256 world (5 500 rectangles), CPU time of bare stepSimulation with
+#: the robot inside: tiles of 16 cells (257 bodies) 72x real time, 32 (65) 126-138x, 48 (37)
+#: 148x, 64 (17) 161-164x, 128 (5) 133x. Fewer, larger tiles cost less to keep in the
+#: broadphase but more in the compound's loop over its boxes.
+TILE_CELLS = 64
+#: Side of the clearance index's buckets, in cells: with 0.5 m cells a 2 m bucket, so the index
+#: answers alone wherever an obstacle lies within about 2 m.
+BUCKET_CELLS = 4
 
 
 def merge_cells(obstacles: np.ndarray) -> list[tuple[int, int, int, int]]:
@@ -61,14 +87,32 @@ def merge_cells(obstacles: np.ndarray) -> list[tuple[int, int, int, int]]:
 
 @dataclass
 class Scene:
-    """The built scene: the client, the floor, and every obstacle body with its footprint."""
+    """The built scene: the client, the floor, the static obstacle bodies, and every rectangle.
+
+    ``obstacle_bodies`` are the tiles' compound bodies and the border's, for contacts;
+    ``footprints_m`` and ``box_shapes`` are the rectangles one by one (border walls last), for
+    the clearance.
+    """
 
     client: BulletClient
     world: World
     floor: int
     obstacle_bodies: list[int]
-    #: Footprints of ``obstacle_bodies`` as rows (x0, y0, x1, y1) in metres, world frame.
+    #: Every obstacle and wall rectangle as rows (x0, y0, x1, y1) in metres, world frame.
     footprints_m: np.ndarray
+    #: For each row of ``footprints_m``, a box collision shape of its size (in no body) and
+    #: where its centre stands; the clearance query measures the chassis against these.
+    box_shapes: list[int]
+    box_centres_m: np.ndarray
+    index: FootprintIndex = field(init=False, repr=False)
+
+    def __post_init__(self):
+        self._obstacle_set = frozenset(self.obstacle_bodies)
+        self.index = FootprintIndex(self.footprints_m, BUCKET_CELLS * self.world.cell_size_m)
+        # Asked at every physics step; BulletClient builds a new partial at every look-up.
+        self._contact_points = self.client.getContactPoints
+        self._closest_points = self.client.getClosestPoints
+        self._centres = self.box_centres_m.tolist()
 
     @property
     def size_m(self) -> tuple[float, float]:
@@ -76,65 +120,108 @@ class Scene:
 
     def centre_distances_m(self, x_m: float, y_m: float) -> np.ndarray:
         """Distance in the floor plane from the point (x, y) to each obstacle footprint."""
-        f = self.footprints_m
-        dx = np.maximum(np.maximum(f[:, 0] - x_m, 0.0), x_m - f[:, 2])
-        dy = np.maximum(np.maximum(f[:, 1] - y_m, 0.0), y_m - f[:, 3])
-        return np.hypot(dx, dy)
+        return point_rectangle_distances(self.footprints_m, x_m, y_m)
+
+    def _closest_m(self, robot_body: int, rectangle: int, cap_m: float) -> float:
+        """pybullet's distance from the chassis to one rectangle's box, or inf beyond ``cap_m``."""
+        best = math.inf
+        for point in self._closest_points(
+            robot_body,
+            -1,
+            cap_m,
+            linkIndexA=-1,
+            collisionShapeB=self.box_shapes[rectangle],
+            collisionShapePositionB=self._centres[rectangle],
+        ):
+            best = min(best, point[8])
+        return best
 
     def clearance_m(self, robot_body: int, x_m: float, y_m: float, robot_reach_m: float) -> float:
         """Distance from the robot's chassis (its outline: wheels and caster lie within it) to
         the nearest obstacle or wall, measured by pybullet (negative when they interpenetrate).
 
-        Only the bodies that could be nearest are asked: the robot's base point (x, y) lies
+        Only the rectangles that could be nearest are asked: the robot's base point (x, y) lies
         inside its chassis, so the clearance is at most ``d`` = the nearest footprint's distance
-        from (x, y), and a body whose footprint is further than ``d + reach`` (``reach`` being how
-        far the robot's geometry extends from that point) cannot be closer. The query's distance
-        cap ``d`` plus a centimetre is then enough to find the true nearest point.
+        from (x, y), and a rectangle whose footprint is further than ``d + reach`` (``reach``
+        being how far the robot's geometry extends from that point) cannot be closer. The
+        footprint index finds those without scanning every rectangle, and the query's distance
+        cap ``d`` plus a centimetre is then enough to find the true nearest point. Each is asked
+        as a box shape of its own, not through the tile's compound body, so pybullet reports
+        exactly the chassis-to-box distance it reported when every rectangle was a body.
         """
-        distances = self.centre_distances_m(x_m, y_m)
-        nearest = float(distances.min())
+        candidates, nearest = self.index.near(x_m, y_m, robot_reach_m)
         cap = nearest + 0.01
         best = math.inf
-        for index in np.flatnonzero(distances <= nearest + robot_reach_m):
-            for point in self.client.getClosestPoints(
-                robot_body, self.obstacle_bodies[index], cap, linkIndexA=-1
-            ):
-                best = min(best, point[8])
+        for rectangle in candidates:
+            best = min(best, self._closest_m(robot_body, int(rectangle), cap))
         if not math.isfinite(best):
             # Only if the robot has left its chassis' footprint (toppled and flung): ask everyone.
             far = max(self.size_m) * 2
-            for body in self.obstacle_bodies:
-                for point in self.client.getClosestPoints(robot_body, body, far, linkIndexA=-1):
-                    best = min(best, point[8])
+            for rectangle in range(len(self.box_shapes)):
+                best = min(best, self._closest_m(robot_body, rectangle, far))
         return float(best)
 
     def touching_obstacle(self, robot_body: int) -> bool:
-        """True if the last physics step left any contact between the robot and an obstacle."""
+        """True if the last physics step left any contact between the robot and an obstacle.
+
+        The chassis' contacts are the ones asked for: the wheel spheres never meet obstacles
+        (collision groups), and the caster lies inside the chassis' outline, so a full-height box
+        touching it would already be inside the chassis. Leaving out the wheels' and caster's
+        floor contacts (8 points) makes the query three times cheaper, at every physics step.
+        """
         obstacles = self._obstacle_set
         return any(
             point[2] in obstacles and point[8] <= 0.0
-            for point in self.client.getContactPoints(bodyA=robot_body)
+            for point in self._contact_points(bodyA=robot_body, linkIndexA=-1)
         )
 
-    def __post_init__(self):
-        self._obstacle_set = frozenset(self.obstacle_bodies)
+
+def _floats(*values: float) -> str:
+    # repr round-trips a double exactly, so the loaded boxes are exactly the rectangles.
+    return " ".join(repr(float(v)) for v in values)
 
 
-def _box(
-    client: BulletClient, x0: float, y0: float, x1: float, y1: float, height: float, rgba, friction: float
+def compound_urdf(name: str, footprints_m, height_m: float, rgba) -> str:
+    """A URDF of one massless link whose collision and visual shapes are one box per rectangle."""
+    parts = [
+        '<?xml version="1.0"?>',
+        f'<robot name="{name}">',
+        f'  <material name="{name}"><color rgba="{_floats(*rgba)}"/></material>',
+        f'  <link name="{name}">',
+        '    <inertial><mass value="0"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial>',
+    ]
+    for x0, y0, x1, y1 in footprints_m:
+        box = (
+            f'<origin xyz="{_floats((x0 + x1) / 2, (y0 + y1) / 2, height_m / 2)}"/>'
+            f'<geometry><box size="{_floats(x1 - x0, y1 - y0, height_m)}"/></geometry>'
+        )
+        parts.append(f"    <collision>{box}</collision>")
+        parts.append(f'    <visual>{box}<material name="{name}"/></visual>')
+    parts += ["  </link>", "</robot>", ""]
+    return "\n".join(parts)
+
+
+def _static_compound(
+    client: BulletClient, folder: Path, name: str, footprints_m, rgba, config: SimConfig
 ) -> int:
-    half = [(x1 - x0) / 2, (y1 - y0) / 2, height / 2]
-    body = client.createMultiBody(
-        baseMass=0.0,
-        baseCollisionShapeIndex=client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half),
-        baseVisualShapeIndex=client.createVisualShape(
-            pybullet.GEOM_BOX, halfExtents=half, rgbaColor=list(rgba)
-        ),
-        basePosition=[(x0 + x1) / 2, (y0 + y1) / 2, height / 2],
-    )
-    client.changeDynamics(body, -1, lateralFriction=friction)
-    client.setCollisionFilterGroupMask(body, -1, OBSTACLE_GROUP, ALL_GROUPS)
+    path = folder / f"{name}.urdf"
+    path.write_text(compound_urdf(name, footprints_m, config.obstacle_height_m, rgba), encoding="utf-8")
+    # Maximal coordinates make it a static rigid body, which costs the step less than a
+    # fixed-base multibody (measured: 100x against 59x real time with 64 tiles of 32 cells).
+    body = client.loadURDF(str(path), useFixedBase=True, useMaximalCoordinates=True)
+    client.changeDynamics(body, -1, lateralFriction=config.obstacle_friction)
+    client.setCollisionFilterGroupMask(body, -1, OBSTACLE_GROUP, OBSTACLE_MASK)
     return body
+
+
+def tiles(rectangles: list[tuple[int, int, int, int]], tile_cells: int = TILE_CELLS) -> list[list[int]]:
+    """Indices of ``rectangles`` (cells, ends exclusive) grouped by the tile holding their centre,
+    tiles in row-major order from the bottom-left, rectangles in their given order."""
+    groups: dict[tuple[int, int], list[int]] = {}
+    for index, (x0, y0, x1, y1) in enumerate(rectangles):
+        key = ((y0 + y1) // 2 // tile_cells, (x0 + x1) // 2 // tile_cells)
+        groups.setdefault(key, []).append(index)
+    return [groups[key] for key in sorted(groups)]
 
 
 def build_scene(client: BulletClient, world: World, config: SimConfig) -> Scene:
@@ -146,6 +233,7 @@ def build_scene(client: BulletClient, world: World, config: SimConfig) -> Scene:
         numSolverIterations=config.solver_iterations,
         numSubSteps=0,
         deterministicOverlappingPairs=1,
+        collisionFilterMode=FILTER_GROUP_A_MASK_B_AND_GROUP_B_MASK_A,
     )
     c = world.cell_size_m
     width_m, height_m = world.width * c, world.height * c
@@ -162,11 +250,8 @@ def build_scene(client: BulletClient, world: World, config: SimConfig) -> Scene:
     client.changeDynamics(floor, -1, lateralFriction=config.floor_friction)
     client.setCollisionFilterGroupMask(floor, -1, FLOOR_GROUP, ALL_GROUPS)
 
-    footprints = [(x0 * c, y0 * c, x1 * c, y1 * c) for x0, y0, x1, y1 in merge_cells(world.obstacles)]
-    bodies = [
-        _box(client, *f, config.obstacle_height_m, OBSTACLE_RGBA, config.obstacle_friction)
-        for f in footprints
-    ]
+    rectangles = merge_cells(world.obstacles)
+    footprints = [(x0 * c, y0 * c, x1 * c, y1 * c) for x0, y0, x1, y1 in rectangles]
     # The border: the cells just outside the grid are walls, one cell thick, corners included.
     walls = [
         (-c, -c, 0.0, height_m + c),
@@ -174,13 +259,41 @@ def build_scene(client: BulletClient, world: World, config: SimConfig) -> Scene:
         (0.0, -c, width_m, 0.0),
         (0.0, height_m, width_m, height_m + c),
     ]
-    bodies += [_box(client, *w, config.obstacle_height_m, WALL_RGBA, config.obstacle_friction) for w in walls]
+    bodies = []
+    with tempfile.TemporaryDirectory(prefix="iqlsim-scene-") as folder:
+        for number, members in enumerate(tiles(rectangles)):
+            tile = [footprints[i] for i in members]
+            bodies.append(
+                _static_compound(client, Path(folder), f"tile{number}", tile, OBSTACLE_RGBA, config)
+            )
+        bodies.append(_static_compound(client, Path(folder), "border", walls, WALL_RGBA, config))
+
+    all_footprints = np.array(footprints + walls, dtype=float).reshape(-1, 4)
+    half_height = config.obstacle_height_m / 2
+    shape_of_size: dict[tuple[float, float], int] = {}
+    box_shapes = []
+    for x0, y0, x1, y1 in all_footprints:
+        size = (float(x1 - x0), float(y1 - y0))
+        if size not in shape_of_size:
+            shape_of_size[size] = client.createCollisionShape(
+                pybullet.GEOM_BOX, halfExtents=[size[0] / 2, size[1] / 2, half_height]
+            )
+        box_shapes.append(shape_of_size[size])
+    centres = np.column_stack(
+        [
+            (all_footprints[:, 0] + all_footprints[:, 2]) / 2,
+            (all_footprints[:, 1] + all_footprints[:, 3]) / 2,
+            np.full(len(all_footprints), half_height),
+        ]
+    )
     return Scene(
         client=client,
         world=world,
         floor=floor,
         obstacle_bodies=bodies,
-        footprints_m=np.array(footprints + walls, dtype=float).reshape(-1, 4),
+        footprints_m=all_footprints,
+        box_shapes=box_shapes,
+        box_centres_m=centres,
     )
 
 

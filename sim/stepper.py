@@ -9,9 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from sim.config import SimConfig
+from sim.kinematics import clip
 from sim.robot import Robot, RobotState
 from sim.scene import Scene, build_scene, connect
 from worlds import World
@@ -42,6 +41,7 @@ class Stepper:
         self.scene: Scene | None = None
         self.robot: Robot | None = None
         self._steps = 0
+        self._step_simulation = self.client.stepSimulation  # bound once: it runs 240 times a second
         # The chassis contains the base point and everything else (wheels, caster) lies within
         # its radius (SimConfig.validate checks that), so this bounds the robot's reach from it.
         self._reach_m = config.chassis_radius_m + 1e-6
@@ -57,15 +57,17 @@ class Stepper:
         """Hold the torques (saturated at the motor limit) for one control step of physics."""
         assert self.scene is not None and self.robot is not None, "reset() first"
         limit = self.config.motor_torque_limit_nm
-        left = float(np.clip(torque_left_nm, -limit, limit))
-        right = float(np.clip(torque_right_nm, -limit, limit))
+        left = clip(torque_left_nm, -limit, limit)
+        right = clip(torque_right_nm, -limit, limit)
         touched = False
+        apply_torques, step_simulation = self.robot.apply_torques, self._step_simulation
+        touching, body = self.scene.touching_obstacle, self.robot.body
         for _ in range(self.config.control_decimation):
-            self.robot.apply_torques(left, right)
-            self.client.stepSimulation()
+            apply_torques(left, right)
+            step_simulation()
             # Checked at every physics step, so that a brief touch between two control steps
             # is counted rather than hidden.
-            touched = touched or self.scene.touching_obstacle(self.robot.body)
+            touched = touched or touching(body)
         self._steps += 1
         return self._measure(left, right, in_contact=touched)
 

@@ -1,13 +1,17 @@
 """``iqlsim plan`` and ``iqlsim compare`` end to end on a small world, and their bad-input errors."""
 
 import csv
+import io
 import json
+import re
 import subprocess
 import sys
 
 import cv2
 import pytest
 
+import iqlsim.progress
+import planner.train
 from iqlsim.cli import main
 from iqlsim.io import dumps_json
 
@@ -191,7 +195,7 @@ def test_bad_world_is_one_line_and_exit_2(tmp_path, case, capsys):
         (["plan", "--world", "two_walls", "--algo", "dqn"], "invalid choice: 'dqn'"),
         (["plan", "--world", "nowhere", "--algo", "iql"], "no such world file or bundled world"),
         (["plan", "--world", "two_walls", "--algo", "iql", "--gamma", "0"], "--gamma 0.0: must be in (0, 1)"),
-        (["plan", "--world", "two_walls", "--algo", "iql", "--max-episodes", "0"], "--max-episodes 0"),
+        (["plan", "--world", "two_walls", "--algo", "iql", "--max-episodes", "-1"], "--max-episodes -1"),
         (["plan", "--world", "two_walls", "--algo", "iql", "--state", "pose"], "invalid choice: 'pose'"),
         (["compare", "--algos", "cql,dqn"], "--algos: unknown 'dqn'"),
         (["compare", "--runs", "0"], "--runs 0"),
@@ -321,3 +325,112 @@ def test_report_redraws_a_compare_from_its_results_byte_for_byte(tmp_path, small
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.json" in err[0]
     assert not (tmp_path / "x").exists()
+
+
+class Terminal(io.StringIO):
+    """A stderr that says it is a terminal (as in an interactive shell): progress is a tqdm bar."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+@pytest.fixture
+def frequent_progress(monkeypatch):
+    """A progress report at every return of the kernel and a plain line at every report."""
+    monkeypatch.setattr(planner.train, "PROGRESS_INTERVAL_S", 0.0)
+    monkeypatch.setattr(iqlsim.progress, "LINE_INTERVAL_S", 0.0)
+
+
+def _files(out) -> dict[str, bytes]:
+    return {path.name: path.read_bytes() for path in sorted(out.iterdir())}
+
+
+@pytest.mark.parametrize("stderr", ["pipe", "terminal"])
+def test_plan_progress_is_on_stderr_only_and_changes_no_output(
+    tmp_path, small_world, frequent_progress, monkeypatch, capsys, stderr
+):
+    out = tmp_path / "out"
+    args = ["plan", "--world", str(small_world), "--algo", "cql", "--seed", "2", "--out", str(out)]
+    seen = {}
+    for flags in ([], ["--quiet"]):
+        terminal = Terminal()
+        if stderr == "terminal":
+            monkeypatch.setattr(sys, "stderr", terminal)
+        assert main([*args, *flags]) == 0
+        captured = capsys.readouterr()
+        seen[bool(flags)] = (_files(out), captured.out, captured.err + terminal.getvalue())
+    (files, stdout, progress), (quiet_files, quiet_stdout, quiet_progress) = seen[False], seen[True]
+    assert files == quiet_files and stdout == quiet_stdout
+    assert "training" not in stdout and quiet_progress == ""  # the run converges: no hint either
+    if stderr == "terminal":
+        assert "\r" in progress and "training cql on small" in progress and " steps, greedy " in progress
+    else:
+        lines = progress.splitlines()
+        assert len(lines) > 1 and all(
+            line.startswith("iqlsim plan: training cql on small: episode ") for line in lines
+        )
+        assert lines[-1].endswith(" s") and ", done, " in lines[-1] and "greedy path" in lines[-1]
+
+
+@pytest.mark.parametrize("quiet", ["--quiet", "--no-progress"])
+def test_compare_progress_counts_runs_on_stderr_and_changes_no_output(
+    tmp_path, small_world, frequent_progress, capsys, quiet
+):
+    args = ["compare", "--world", str(small_world), "--algos", "cql,sarsa", "--runs", "2"]
+    args += ["--max-episodes", "60", "--jobs", "1"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    shown = capsys.readouterr()
+    assert main([*args, quiet, "--out", str(tmp_path / "b")]) == 0
+    hushed = capsys.readouterr()
+    files, quiet_files = _files(tmp_path / "a"), _files(tmp_path / "b")
+    for name in set(files) - {"results.json", "report.md"}:  # those two record the command
+        assert files[name] == quiet_files[name], name
+    assert _runs_bytes(tmp_path / "a") == _runs_bytes(tmp_path / "b")
+    command = re.compile(rb"^Command: .*$", re.M)
+    assert command.sub(b"", files["report.md"]) == command.sub(b"", quiet_files["report.md"])
+    assert shown.out.replace(str(tmp_path / "a"), "X") == hushed.out.replace(str(tmp_path / "b"), "X")
+    progress = [line for line in shown.err.splitlines() if "training:" in line]
+    assert progress and all(line.startswith("iqlsim compare: training: ") for line in progress)
+    assert "; cql seed 0 on small (cell, settled+max_episodes=60): episode " in shown.err
+    assert progress[-1].startswith("iqlsim compare: training: 4/4 runs done, ")
+    # SARSA does not settle under the settled protocol: both runs say so, quiet or not.
+    hint = "iqlsim compare: 2 of 2 sarsa runs under settled+max_episodes=60 did not converge; SARSA does not settle"
+    assert hint in shown.err and "--protocols paper" in shown.err
+    assert [line for line in hushed.err.splitlines() if "training" in line] == []
+    assert hint in hushed.err
+
+
+@pytest.mark.parametrize(
+    ("options", "expected"),
+    [
+        (
+            ["--algo", "cql", "--max-episodes", "3"],
+            "it stopped at its limit of 3 episodes: raise --max-episodes, or leave it 0",
+        ),
+        (
+            ["--algo", "cql", "--max-episodes", "20", "--max-steps", "3"],
+            "of its 20 episodes were cut at 3 moves: raise --max-steps",
+        ),
+        (
+            ["--algo", "iql", "--max-episodes", "20"],
+            "IQL does not settle under the 'settled' protocol, by design",
+        ),
+        (
+            ["--algo", "sarsa", "--protocol", "paper", "--max-episodes", "2"],
+            "--episodes-per-move (now 40 per move",
+        ),
+    ],
+)
+def test_an_unconverged_plan_ends_with_a_hint_on_stderr(tmp_path, small_world, capsys, options, expected):
+    assert main(["plan", "--world", str(small_world), *options, "--quiet", "--out", str(tmp_path / "o")]) == 0
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("iqlsim plan: the run did not converge; ")
+    assert expected in lines[0] and "did not converge" not in captured.out.replace("did not converge in", "")
+
+
+@pytest.mark.parametrize("command", ["plan", "run", "compare"])
+def test_the_help_names_quiet(command, capsys):
+    assert main([command, "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "--quiet" in text and "--no-progress" not in text

@@ -6,6 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import iqlsim  # noqa: F401  (registers the env ids)
+from planner.budget import map_budget
 from planner.config import PlannerConfig
 from planner.grid_env import GridEnv
 from planner.metrics import path_actions, path_metrics
@@ -23,15 +24,18 @@ def test_check_env(state, render_mode):
     check_env(env.unwrapped, skip_render_check=render_mode is None)
 
 
-def test_registered_with_a_step_limit():
-    env = gym.make("iqlsim/Grid-v0")
-    assert env.spec.max_episode_steps == 1000
+@pytest.mark.parametrize(("world", "max_steps"), [("two_walls", 0), ("two_walls", 37), ("corridors", 0)])
+def test_truncated_after_the_learners_episode_budget(world, max_steps):
+    env = gym.make("iqlsim/Grid-v0", world=world, config=PlannerConfig(max_steps=max_steps))
+    expected = map_budget(env.unwrapped.world, PlannerConfig(max_steps=max_steps)).max_steps
+    assert env.unwrapped.max_steps == expected == (max_steps or expected)
     env.reset(seed=0)
-    for _ in range(1000):
+    for moves in range(1, expected + 1):
         _, _, terminated, truncated, _ = env.step(6)  # left into the wall forever
-        if terminated or truncated:
-            break
-    assert truncated and not terminated
+        assert not terminated
+        assert truncated == (moves == expected)
+    env.reset(seed=0)  # a reset starts the count again
+    assert not env.step(6)[3]
 
 
 @pytest.mark.parametrize("state", STATES)

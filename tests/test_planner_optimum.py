@@ -8,7 +8,7 @@ from helpers import grid_world
 
 from planner.config import PlannerConfig
 from planner.model import N_HEADINGS, build_model
-from planner.optimum import learner_optimum, path_regret, value_iteration
+from planner.optimum import learner_optimum, path_regret, reachable_states, value_iteration
 
 OPEN_3X3 = grid_world("..G", "...", "S..", name="open3")
 GAMMA = 0.9
@@ -75,9 +75,28 @@ def test_iqls_optimum_pays_its_turn_costs():
 def test_an_epsilon_soft_fixed_point_is_worth_less_than_the_optimum():
     model = _model()
     reward = model.reward_classic
-    q_star = value_iteration(model.next_full, reward, model.is_goal_full, GAMMA)
-    q_soft = value_iteration(model.next_full, reward, model.is_goal_full, GAMMA, epsilon_soft=0.2)
+    q_star = value_iteration(model.next_full, reward, model.is_goal_full, GAMMA, model.start_full)
+    q_soft = value_iteration(
+        model.next_full, reward, model.is_goal_full, GAMMA, model.start_full, epsilon_soft=0.2
+    )
     start = model.start_full
     assert q_soft[start].max() < q_star[start].max()
-    assert np.all(q_soft <= q_star + 1e-9)
+    reachable = reachable_states(model.next_full, start)  # q_star leaves the other rows 0
+    assert reachable.size < model.n_full
+    assert np.all(q_soft[reachable] <= q_star[reachable] + 1e-9)
     assert model.n_full == model.n_cells * N_HEADINGS
+
+
+def test_an_optimum_that_circles_rather_than_reach_a_distant_goal():
+    """Issue 8: with gamma 0.95 the goal's reward 100 moves away is worth 0.6; IQL's costs for
+    cells near obstacles make a corridor to it dearer than circling in the open room."""
+    room = ["." * 12] * 12
+    corridor = ["#" * 11 + "." for _ in range(3)]
+    rows = ["G" + "." * 11] + corridor * 30 + room[:-1] + ["S" + "." * 11]
+    world = grid_world(*rows, name="far_goal")
+    model = build_model(world, PlannerConfig(near_obstacle_cost=3.0))
+    iql, cql = learner_optimum(model, "iql"), learner_optimum(model, "cql")
+    assert iql.path_cells is None and cql.path_cells is not None  # CQL's costs stop at the goal
+    regret = path_regret(iql, model, None)
+    assert not regret.optimum_reaches_goal and regret.path_return is None
+    assert path_regret(cql, model, None).optimum_reaches_goal

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 from helpers import SMALL
 
+from planner.budget import map_budget
 from planner.config import ConfigError, PlannerConfig
 from planner.plan import plan
 from planner.protocols import PROTOCOL_FIELDS, PROTOCOLS, parse_protocol, protocol_config
 from planner.train import ConvergenceTracker
+from worlds import resolve_world
 
 
 def test_the_default_configuration_is_the_settled_protocol_as_documented():
@@ -17,13 +19,17 @@ def test_the_default_configuration_is_the_settled_protocol_as_documented():
     assert config == protocol_config("settled") and config.protocol == "settled"
     # docs/planner.md's table: epsilon 1 in every episode, path_values, K = 30, tolerance 0.05
     assert (config.epsilon, config.epsilon_schedule, config.stop_rule) == (1.0, "constant", "path_values")
-    assert (config.convergence_window, config.value_tolerance, config.max_episodes) == (30, 0.05, 5000)
+    assert (config.convergence_window, config.value_tolerance) == (30, 0.05)
+    # The budget follows the map: 200 episodes per route move, 5000 on routes under 25 moves.
+    assert (config.max_episodes, config.episodes_per_move, config.max_steps) == (0, 200.0, 0)
+    assert map_budget(resolve_world("two_walls"), config).max_episodes == 5000
 
 
 def test_the_paper_protocol_is_alg_3_as_printed():
     config = protocol_config("paper")
     assert (config.epsilon, config.epsilon_schedule, config.epsilon_min) == (0.5, "harmonic", 0.0)
-    assert (config.convergence_window, config.stop_rule, config.max_episodes) == (10, "path", 1000)
+    assert (config.convergence_window, config.stop_rule, config.episodes_per_move) == (10, "path", 40.0)
+    assert map_budget(resolve_world("two_walls"), config).max_episodes == 1000
 
 
 @pytest.mark.parametrize("name", sorted(PROTOCOLS))

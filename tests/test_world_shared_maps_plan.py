@@ -1,5 +1,6 @@
-"""Issue 4: the maps from other tools import, validate *and plan*: the exact references find a
-path on every one, and the learners converge on the small ones (see the README for the large)."""
+"""Issues 4 and 8: the maps from other tools import, validate *and plan*: the exact references
+find a path on every one, and every learner plans on every one within the budget the map
+gives it (docs/results/maps/report.md has the full measurements)."""
 
 from __future__ import annotations
 
@@ -43,14 +44,57 @@ def test_the_references_plan_on_every_shared_map(imported):
         assert result.metrics["length_cells"] > 0
 
 
-@pytest.mark.parametrize(
-    ("algo", "protocol"),
-    # SARSA and IQL never settle under the default protocol (docs/planner.md): the paper's.
-    [("cql", "settled"), ("nnql", "settled"), ("sarsa", "paper"), ("iql", "paper")],
-)
-def test_every_learner_converges_on_the_small_shared_maps(imported, algo, protocol):
-    config = protocol_config(protocol)
-    requests = [PlanRequest(imported[name], algo, 0, config) for name in sorted(SMALL)]
-    for request, result in zip(requests, plan_many(requests)):
-        assert result.converged, request.world.name
-        assert result.waypoints[-1] == request.world.goal
+#: Measured in docs/results/maps/report.md: where a learner does not converge and why. Maze:
+#: uniform exploration from the start seldom reaches the path's far states, so the re-test
+#: guard of the settled rule is not met within the budget (exploring starts fix it, below).
+SETTLED_NEEDS_EXPLORING_STARTS = {"maze-32-32-2"}
+
+
+@pytest.mark.parametrize("algo", ["cql", "nnql"])
+def test_cql_and_nnql_converge_on_every_shared_map_under_the_default_protocol(imported, algo):
+    requests = [
+        PlanRequest(
+            world,
+            algo,
+            0,
+            protocol_config(
+                "settled", exploring_starts=1.0 if name in SETTLED_NEEDS_EXPLORING_STARTS else 0.0
+            ),
+        )
+        for name, world in sorted(imported.items())
+    ]
+    for request, result in zip(requests, plan_many(requests, jobs=2)):
+        name = request.world.name
+        assert result.converged, name
+        assert result.regret["optimal"], name  # converged to the exact optimum of its own problem
+        assert result.config["max_steps"] == max(1000, 8 * result.budget["free_cells"])
+
+
+def test_the_maze_defeats_uniform_exploration_from_the_start(imported):
+    maze = imported["maze-32-32-2"]
+    result = plan_many([PlanRequest(maze, "cql", 0, protocol_config("settled", max_episodes=2000))])[0]
+    assert not result.converged
+    cut = sum(steps == result.config["max_steps"] for steps in result.steps_per_episode)
+    assert cut > 0.95 * len(result.steps_per_episode)  # the goal is seldom found at all
+
+
+#: The test's own episode limit on depot (its map-derived 7,920 episodes of up to 152,000 moves
+#: take IQL minutes; the full budget is measured in docs/results/maps/report.md).
+TEST_EPISODES = {"depot": 300}
+
+
+@pytest.mark.parametrize("algo", ["sarsa", "iql"])
+def test_sarsa_and_iql_plan_every_shared_map_under_the_paper_protocol(imported, algo):
+    """They do not settle under the default protocol (docs/planner.md); under the paper's they
+    stop when exploration dies. Every map plans within its budget; where the final greedy path
+    does not reach the goal the run says so (not converged, no waypoints)."""
+    requests = [
+        PlanRequest(world, algo, 0, protocol_config("paper")) for _, world in sorted(imported.items())
+    ]
+    for request, result in zip(requests, plan_many(requests, jobs=2)):
+        name = request.world.name
+        assert result.episodes_trained <= result.config["max_episodes"], name
+        if result.converged:
+            assert result.waypoints[0] == request.world.start and result.waypoints[-1] == request.world.goal
+        if name in SMALL:
+            assert result.converged, name

@@ -9,10 +9,9 @@ import io
 import os
 import shlex
 import sys
+from collections import Counter
 
-from tqdm import tqdm
-
-from iqlsim.commands.plan import add_plan_options, planner_config_from_args
+from iqlsim.commands.plan import add_plan_options, add_quiet_option, planner_config_from_args
 from iqlsim.errors import UsageError
 from iqlsim.io import (
     check_out_dir,
@@ -24,6 +23,7 @@ from iqlsim.io import (
 from iqlsim.options import add_options, from_args, seed
 from iqlsim.physics import driven_paths_figure, median_run_snapshot, physics_sections, simulate_runs
 from iqlsim.plots import figure_5a, figure_5b, learning_curves_figure
+from iqlsim.progress import BatchProgress, batch_hint, progress_mode, unconverged_reason
 from iqlsim.report import FIGURE_5A_FILE, FIGURE_5B_FILE, csv_rows, report
 from planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError
 from planner.plan import PlanRequest, plan_many
@@ -83,11 +83,21 @@ def run(args: argparse.Namespace) -> int:
             for algo in [*algos, *REFERENCES]:
                 seeds = [args.seed] if algo in REFERENCES else range(args.seed, args.seed + args.runs)
                 requests += [PlanRequest(world, algo, seed, config) for seed in seeds]
-    n_learners = sum(r.algo not in REFERENCES for r in requests)
-    with tqdm(
-        total=n_learners, desc="training", unit="run", disable=not args.progress, file=sys.stderr
-    ) as bar:
-        results = plan_many(requests, on_run_done=lambda _i, _r: bar.update(1), jobs=args.jobs)
+    learners = [r for r in requests if r.algo not in REFERENCES]
+    n_learners = len(learners)
+
+    def describe_run(index: int) -> str:
+        request = learners[index]
+        config = request.config
+        return (
+            f"{request.algo} seed {request.seed} on {request.world.name} ({config.state}, {config.protocol})"
+        )
+
+    with BatchProgress("iqlsim compare", n_learners, describe_run, quiet=args.quiet) as progress:
+        # Runs in worker processes report only when done (on_run_done); here also while they train.
+        results = plan_many(
+            requests, on_run_done=progress.run_done, jobs=args.jobs, progress=progress.progress
+        )
     runs = [result.to_dict() for result in results]
     pictures: dict[str, object] = {}
     sections: list[str] = []
@@ -102,7 +112,23 @@ def run(args: argparse.Namespace) -> int:
         f"wrote {out / 'report.md'}, results.json, results.csv and figures ({n_learners} runs,{simulated} "
         f"{len(pictures)} snapshots)"
     )
+    warn_unconverged_runs(runs)
     return 0
+
+
+def warn_unconverged_runs(runs: list[dict], stream=None) -> None:
+    """One line on stderr per learner, protocol and reason of the runs that stopped unconverged:
+    how many, and the option that would help (:func:`iqlsim.progress.unconverged_reason`)."""
+    stream = sys.stderr if stream is None else stream
+    totals = Counter((r["algo"], r["protocol"]) for r in runs if r["algo"] not in REFERENCES)
+    groups = Counter((r["algo"], r["protocol"], unconverged_reason(r)) for r in runs)
+    for (algo, protocol, reason), count in groups.items():
+        if reason is not None:
+            print(
+                f"iqlsim compare: {count} of {totals[(algo, protocol)]} {algo} runs under {protocol} did not "
+                f"converge; {batch_hint(reason, algo)}",
+                file=stream,
+            )
 
 
 def write_report_files(out, runs, world_pairs, states, algos, protocols, command, sections, pictures) -> None:
@@ -131,7 +157,10 @@ def _simulate(runs, worlds, states, algos, protocols, sim_config, args):
     """Drive every run's plan in pybullet; store ``run["physics"]``; the report section and the
     pictures (the median run of each planner, and all driven paths of each world), per protocol."""
     world_by_name = {w.name: w for w in worlds}
-    physics = simulate_runs(world_by_name, runs, sim_config, jobs=args.jobs, progress=args.progress)
+    mode = progress_mode(args.quiet, sys.stderr)
+    if mode == "lines":  # the physics' own progress is a bar, shown on a terminal only
+        print(f"iqlsim compare: driving {len(runs)} plans in pybullet", file=sys.stderr, flush=True)
+    physics = simulate_runs(world_by_name, runs, sim_config, jobs=args.jobs, progress=mode == "bar")
     for run, measured in zip(runs, physics, strict=True):
         run["physics"] = measured
     pictures = {}
@@ -174,12 +203,10 @@ def register(subparsers) -> None:
         "--seed", type=seed, default=0, help="seed of the first run; run i uses seed + i (default: 0)"
     )
     parser.add_argument("--out", required=True, help="output directory")
-    parser.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=sys.stderr.isatty(),
-        help="show a progress bar",
-    )
+    add_quiet_option(parser)
+    # The options of earlier versions: --no-progress is --quiet, --progress the default.
+    parser.add_argument("--no-progress", dest="quiet", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--progress", dest="quiet", action="store_false", help=argparse.SUPPRESS)
     parser.add_argument(
         "--state", default="cell", help="comma-separated state models: cell, cell_heading (default: cell)"
     )

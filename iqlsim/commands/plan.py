@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from iqlsim.io import check_out_dir, write_json_atomic, write_png_atomic
 from iqlsim.options import add_options, from_args, seed
+from iqlsim.progress import RunProgress, warn_unconverged
 from planner.config import REFERENCES, PlannerConfig
 from planner.plan import ALL_ALGOS, PlanResult, plan
 from planner.protocols import protocol_config, protocol_label
+from planner.train import TrainProgress
 from worlds import World, resolve_world
 from worlds.render import render_world
 
@@ -36,10 +39,27 @@ def plan_image(world: World, result: PlanResult):
     return render_world(world, path=list(result.waypoints) or None)
 
 
-def plan_to_dir(world: World, algo: str, seed: int, config: PlannerConfig, out_dir: Path) -> dict[str, Any]:
-    """Plan and write ``out_dir/plan.json`` and ``out_dir/plan.png``; returns the plan dict."""
+def add_quiet_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="show no training progress on stderr (otherwise a bar on a terminal, a line every few seconds "
+        "elsewhere; the outputs are the same either way)",
+    )
+
+
+def plan_to_dir(
+    world: World,
+    algo: str,
+    seed: int,
+    config: PlannerConfig,
+    out_dir: Path,
+    progress: Callable[[TrainProgress], None] | None = None,
+) -> dict[str, Any]:
+    """Plan and write ``out_dir/plan.json`` and ``out_dir/plan.png``; returns the plan dict.
+    ``progress`` reports on the training (:func:`planner.plan.plan`)."""
     out_dir = check_out_dir(out_dir)
-    result = plan(world, algo, seed, config)
+    result = plan(world, algo, seed, config, progress=progress)
     write_png_atomic(out_dir / "plan.png", plan_image(world, result))
     record = result.to_dict()
     write_json_atomic(out_dir / "plan.json", record)
@@ -58,14 +78,21 @@ def describe(record: dict[str, Any]) -> str:
         head += f"did not converge in {record['episodes_trained']} episodes; "
     else:
         head += f"converged at episode {record['episodes']} ({record['total_steps']} steps); "
+    regret = record.get("regret")
+    circles = bool(regret) and regret.get("optimum_reaches_goal") is False
+    note = (
+        "; the exact optimum of this reward does not go to the goal either (the discounted goal reward is "
+        "worth less than the costs it saves by circling: raise --gamma or --goal-reward)"
+        if circles
+        else ""
+    )
     if metrics is None:
-        return head + "the greedy path does not reach the goal"
+        return head + "the greedy path does not reach the goal" + note
     text = head + (
         f"path {metrics['steps']} moves, length {metrics['length_cells']:.2f} cells, turns "
         f"{metrics['turns_45']} x 45, {metrics['turns_90']} x 90, {metrics['turns_135']} x 135, "
         f"{metrics['turns_180']} x 180 degrees, min clearance {metrics['min_clearance_cells']:.2f} cells"
     )
-    regret = record.get("regret")
     if regret and regret.get("regret") is not None:
         verdict = "optimal" if regret["optimal"] else f"{100 * regret['relative_regret']:.1f}% below it"
         reference = (
@@ -75,15 +102,26 @@ def describe(record: dict[str, Any]) -> str:
             f"; return {regret['path_return']:.2f} against its own optimum's {regret['optimum_return']:.2f} "
             f"({verdict}{reference})"
         )
-    return text
+    return text + note
+
+
+def plan_with_progress(
+    command: str, world: World, algo: str, seed: int, config: PlannerConfig, out_dir: Path, quiet: bool
+) -> dict[str, Any]:
+    """:func:`plan_to_dir`, showing the training's progress on stderr unless ``quiet``."""
+    with RunProgress(command, f"training {algo} on {world.name}", quiet=quiet) as progress:
+        return plan_to_dir(world, algo, seed, config, out_dir, progress=progress)
 
 
 def run(args: argparse.Namespace) -> int:
     world = resolve_world(args.world)
     config = planner_config_from_args(args)
-    record = plan_to_dir(world, args.algo, args.seed, config, Path(args.out))
+    record = plan_with_progress(
+        "iqlsim plan", world, args.algo, args.seed, config, Path(args.out), args.quiet
+    )
     print(describe(record))
     print(f"wrote {Path(args.out) / 'plan.json'} and plan.png")
+    warn_unconverged("iqlsim plan", record)
     return 0
 
 
@@ -93,5 +131,6 @@ def register(subparsers) -> None:
     parser.add_argument("--algo", required=True, choices=ALL_ALGOS, help="the planner")
     parser.add_argument("--seed", type=seed, default=0, help="the run's random seed, >= 0 (default: 0)")
     parser.add_argument("--out", required=True, help="output directory for plan.json and plan.png")
+    add_quiet_option(parser)
     add_plan_options(parser)
     parser.set_defaults(func=run)

@@ -61,8 +61,9 @@ def register(subparsers) -> None:
         "--out", required=True, type=Path, help="folder for plan.json, sim.json and the pictures"
     )
     run.add_argument("--video", action="store_true", help=f"also write {VIDEO_FILE} (top view, slower)")
-    from iqlsim.commands.plan import add_plan_options
+    from iqlsim.commands.plan import add_plan_options, add_quiet_option
 
+    add_quiet_option(run)
     add_plan_options(run)
     add_options(run, SimConfig)
     run.set_defaults(func=run_plan_and_simulate)
@@ -130,16 +131,20 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 
 def run_plan_and_simulate(args: argparse.Namespace) -> int:
-    from iqlsim.commands.plan import describe, plan_to_dir, planner_config_from_args
+    from iqlsim.commands.plan import describe, plan_with_progress, planner_config_from_args
+    from iqlsim.progress import warn_unconverged
 
     world = resolve_world(args.world)
     # Every option is checked before planning starts, so a bad one costs no training time.
     config = sim_config_from_args(args, world)
     planner_config = planner_config_from_args(args)
     check_out_dir(args.out)
-    record = plan_to_dir(world, args.algo, args.seed, planner_config, args.out)
+    record = plan_with_progress(
+        "iqlsim run", world, args.algo, args.seed, planner_config, args.out, args.quiet
+    )
     print(describe(record))
     plan = read_plan(args.out / "plan.json", world)
     document = simulate_to_dir(world, plan, config, args.out, video=args.video)
     print(_summary(document, args.out))
+    warn_unconverged("iqlsim run", record)
     return 0
