@@ -228,12 +228,22 @@ def unconverged_hint(record: dict[str, Any], protocol_option: str = "--protocol"
     if reason == "cut":
         steps = record["steps_per_episode"]
         cut = sum(1 for moves in steps if moves == config["max_steps"])
+        trapped = FIELD_TRAP if record["algo"] == "iql" else ""
         return (
-            f"{cut:,} of its {len(steps):,} episodes were cut at {config['max_steps']:,} moves: {RAISE_STEPS}"
+            f"{cut:,} of its {len(steps):,} episodes were cut at {config['max_steps']:,} moves{trapped}: "
+            f"{RAISE_STEPS}"
         )
     per_move = config.get("episodes_per_move")
     now = f" (now {per_move:g} per move of the route)" if per_move is not None else ""
     return f"it stopped at its limit of {record['episodes_trained']:,} episodes: {RAISE_EPISODES}{now}"
+
+
+#: Why IQL's episodes end at the cut on mazes and large maps (docs/planner.md, "The maps people
+#: bring"): a longer cut alone seldom helps there.
+FIELD_TRAP = (
+    " (IQL's field, Eq. 2-3, and Alg. 2's moves towards the goal lead it into dead ends on mazes and large "
+    "maps, docs/planner.md)"
+)
 
 
 def batch_hint(reason: str, algo: str, protocol_option: str = "--protocols") -> str:
