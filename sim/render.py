@@ -272,39 +272,41 @@ def snapshots(world: World, config: SimConfig, planned_m: np.ndarray, trace: Tra
         studio.close()
 
 
-def write_video(
-    path: str | Path, world: World, config: SimConfig, planned_m: np.ndarray, trace: Trace
-) -> None:
-    """An MP4 of the run seen from above, ``video_fps`` frames per simulated second, atomically."""
-    path = Path(path)
+def encode_video(world: World, config: SimConfig, planned_m: np.ndarray, trace: Trace) -> bytes:
+    """An MP4 of the run seen from above, ``video_fps`` frames per simulated second, as bytes.
+
+    opencv writes video only to a named file: it writes into a private temporary folder of its
+    own and the bytes are read back, so the caller writes the output file (atomically, and
+    never over a device or a pipe) like every other output."""
     frame_times = np.arange(0.0, float(trace.t[-1]) + 1e-9, 1.0 / config.video_fps)
     rows = np.minimum(np.searchsorted(trace.t, frame_times), len(trace) - 1)
     studio = SnapshotStudio(world, config)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".mp4", dir=path.parent)
-    os.close(fd)
     writer = None
     try:
-        for row in rows:
-            frame = studio.top(
-                planned_m, trace.xy[: row + 1], (trace.x[row], trace.y[row], trace.yaw[row]), config.video_px
-            )
-            if writer is None:
-                size = (frame.shape[1], frame.shape[0])
-                writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(config.video_fps), size)
-                if not writer.isOpened():
-                    raise OSError(f"opencv cannot write MP4 video to {path}")
-            writer.write(np.ascontiguousarray(frame[..., ::-1]))
+        with tempfile.TemporaryDirectory(prefix="iqlsim-video-") as folder:
+            tmp = str(Path(folder) / "video.mp4")
+            for row in rows:
+                frame = studio.top(
+                    planned_m,
+                    trace.xy[: row + 1],
+                    (trace.x[row], trace.y[row], trace.yaw[row]),
+                    config.video_px,
+                )
+                if writer is None:
+                    size = (frame.shape[1], frame.shape[0])
+                    writer = cv2.VideoWriter(
+                        tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(config.video_fps), size
+                    )
+                    if not writer.isOpened():
+                        raise OSError("opencv cannot write MP4 video")
+                writer.write(np.ascontiguousarray(frame[..., ::-1]))
+            if writer is not None:
+                writer.release()
+                writer = None
+            return Path(tmp).read_bytes()
+    finally:
         if writer is not None:
             writer.release()
-        # mkstemp makes the file private; give it the mode any other output gets.
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    finally:
         studio.close()
 
 

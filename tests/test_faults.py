@@ -88,3 +88,19 @@ def test_the_cli_refuses_a_special_file_in_one_line_and_leaves_it(tmp_path, caps
     assert len(err) == 1 and "plan.png" in err[0] and "not a regular file" in err[0], err
     assert stat.S_ISFIFO(os.lstat(out / "plan.png").st_mode)
     assert not (out / "plan.json").exists()
+
+
+@pytest.mark.physics
+def test_a_video_never_replaces_a_pipe_and_nothing_is_half_written(tmp_path, capsys):
+    planned = tmp_path / "plan"
+    assert main(["plan", "--world", "two_walls", "--algo", "shortest", "--quiet", "--out", str(planned)]) == 0
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "video.mp4")
+    capsys.readouterr()
+    args = ["simulate", "--world", "two_walls", "--plan", str(planned / "plan.json"), "--out", str(out)]
+    assert main([*args, "--video", "--video-px", "64"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "video.mp4" in err[0] and "not a regular file" in err[0], err
+    assert stat.S_ISFIFO(os.lstat(out / "video.mp4").st_mode)
+    assert sorted(p.name for p in out.iterdir()) == ["video.mp4"]  # no sim.json, no pictures

@@ -10,7 +10,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from iqlsim.io import check_out_dir, dumps_json, encode_png, write_bytes_atomic, write_figure_atomic
+from iqlsim.io import (
+    check_out_dir,
+    dumps_json,
+    encode_png,
+    refuse_special,
+    write_bytes_atomic,
+    write_figure_atomic,
+)
 from iqlsim.options import add_options, from_args, seed
 from sim.config import SimConfig
 from sim.plan_file import Plan, read_plan
@@ -76,7 +83,7 @@ def sim_config_from_args(args: argparse.Namespace, world: World) -> SimConfig:
 
 def simulate_to_dir(world: World, plan: Plan, config: SimConfig, out_dir: Path, video: bool = False) -> dict:
     """Run the physics on a checked plan and write every output to ``out_dir``; returns sim.json's dict."""
-    from sim.render import clearance_figure, snapshots, torque_figure, write_video
+    from sim.render import clearance_figure, encode_video, snapshots, torque_figure
     from sim.runner import simulate
 
     run = simulate(world, plan.waypoints_m, config)
@@ -98,9 +105,11 @@ def simulate_to_dir(world: World, plan: Plan, config: SimConfig, out_dir: Path, 
         "torque.png": torque_figure(run.trace, config),
         "clearance.png": clearance_figure(run.trace, config),
     }
-    out_dir.mkdir(parents=True, exist_ok=True)
     if video:
-        write_video(out_dir / VIDEO_FILE, world, config, plan.waypoints_m, run.trace)
+        encoded[VIDEO_FILE] = encode_video(world, config, plan.waypoints_m, run.trace)
+    for name in [*encoded, *figures]:  # all or nothing: refused before the first file is written
+        refuse_special(out_dir / name)
+    out_dir.mkdir(parents=True, exist_ok=True)
     for name, data in encoded.items():
         write_bytes_atomic(out_dir / name, data)
     for name, figure in figures.items():
