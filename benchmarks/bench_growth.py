@@ -56,6 +56,7 @@ import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
 from iqlsim.cli import main as iqlsim_main  # noqa: E402
+from iqlsim.io import write_figure_atomic, write_text_atomic  # noqa: E402
 from planner import kernel  # noqa: E402
 from planner.model import GridModel, build_model  # noqa: E402
 from planner.optimum import value_iteration  # noqa: E402
@@ -235,19 +236,6 @@ def _exponent_text(exponent: float | None) -> str:
     return "n/a" if exponent is None else f"{exponent:.2f}"
 
 
-def _write_atomic(path: Path, write: Callable[[Path], None]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
-    os.close(handle)
-    try:
-        write(Path(temporary))
-        os.chmod(temporary, 0o644)  # mkstemp's 0600 would hide the result from other users
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def _write_csv(path: Path, rows: list[Row]) -> None:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
@@ -278,7 +266,7 @@ def _write_csv(path: Path, rows: list[Row]) -> None:
                 r.note,
             ]
         )
-    _write_atomic(path, lambda temporary: temporary.write_text(buffer.getvalue()))
+    write_text_atomic(path, buffer.getvalue())
 
 
 def _style(series: str) -> tuple[str, str, str]:
@@ -394,8 +382,7 @@ def _figure(path: Path, rows: list[Row], cases: list[MapCase], title: str) -> No
         )
     figure.suptitle(title, fontsize=11)
     figure.tight_layout()
-    _write_atomic(path, lambda temporary: figure.savefig(temporary, dpi=110, format="png"))
-    plt.close(figure)
+    write_figure_atomic(path, figure)  # 110 dpi, and closes the figure
 
 
 def main() -> None:

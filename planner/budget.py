@@ -20,11 +20,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from planner.config import MAX_COUNT, PlannerConfig
-from worlds import MOVES, World
-from worlds.lattice import legal_moves
+from worlds import World
+from worlds.lattice import step_distances
 
 MIN_EPISODE_STEPS = 1000
 MIN_ROUTE_MOVES = 25
@@ -45,26 +43,9 @@ class Budget:
 
 
 def route_moves(world: World) -> int:
-    """The fewest 8-connected moves from start to goal (a breadth-first search over the legal
-    moves, corners not cut), or -1 if there is no route."""
-    legal = legal_moves(world.obstacles)  # [8, H, W]: the move from (y, x) is legal
-    goal = (world.goal[1], world.goal[0])
-    reached = np.zeros(world.obstacles.shape, dtype=bool)
-    reached[world.start[1], world.start[0]] = True
-    frontier = reached.copy()
-    moves = 0
-    while not reached[goal]:
-        grown = np.zeros_like(frontier)
-        for action, (dx, dy) in enumerate(MOVES):
-            moving = frontier & legal[action]
-            ys, xs = np.nonzero(moving)
-            grown[ys + dy, xs + dx] = True
-        frontier = grown & ~reached
-        if not frontier.any():
-            return -1
-        reached |= frontier
-        moves += 1
-    return moves
+    """The fewest 8-connected moves from start to goal (corners not cut), or -1 if there is no
+    route."""
+    return int(step_distances(world.obstacles, world.start)[world.goal[1], world.goal[0]])
 
 
 def map_budget(world: World, config: PlannerConfig) -> Budget:

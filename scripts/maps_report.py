@@ -47,6 +47,7 @@ from planner.protocols import protocol_config, protocol_label
 from planner.reference import reference_path
 from planner.train import RunSpec, train_run_with_q
 from worlds import World, load_world
+from worlds.lattice import step_distances
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPS = ROOT / "tests" / "fixtures" / "maps"
@@ -92,25 +93,9 @@ def shared_maps(folder: Path) -> list[World]:
 
 
 def moves_to_goal(model: GridModel) -> np.ndarray:
-    """[C] the fewest moves from each cell to the goal (-1 where the goal cannot be reached)."""
-    distance = np.full(model.n_cells, -1)
-    distance[model.goal_cell] = 0
-    frontier, moves = [model.goal_cell], 0
-    sources = {c: [] for c in range(model.n_cells)}
-    for cell in range(model.n_cells):
-        for action in range(model.legal.shape[1]):
-            if model.legal[cell, action]:
-                sources[int(model.next_cell[cell, action])].append(cell)
-    while frontier:
-        moves += 1
-        nxt = []
-        for cell in frontier:
-            for before in sources[cell]:
-                if distance[before] < 0:
-                    distance[before] = moves
-                    nxt.append(before)
-        frontier = nxt
-    return distance
+    """[C] the fewest moves from each cell to the goal (-1 where the goal cannot be reached):
+    a legal move is legal backwards too, so they are the moves from the goal."""
+    return step_distances(model.world.obstacles, model.world.goal).reshape(-1)
 
 
 def greedy_end(model: GridModel, q: np.ndarray, obs_of_full: np.ndarray) -> tuple[int, str]:
@@ -214,17 +199,17 @@ def main() -> None:
                 if exploring and algo in NOT_BY_DESIGN:
                     continue
                 config = variant.config()
-                budget = build_model(world, config).budget
-                heavy = budget.max_steps * budget.max_episodes > ONE_SEED_MOVES
+                model = build_model(world, config)
+                heavy = model.budget.max_steps * model.budget.max_episodes > ONE_SEED_MOVES
                 by_design = variant.label == "settled" and algo in NOT_BY_DESIGN
                 n = 1 if (by_design or heavy) else args.runs
                 if by_design and heavy:
                     config = dataclasses.replace(config, max_episodes=NOT_BY_DESIGN_EPISODES)
+                    model = build_model(world, config)
                 label = protocol_label(variant.protocol, config)
                 t0 = time.perf_counter()
                 results = plan_many([PlanRequest(world, algo, seed, config) for seed in range(n)])
                 per_run_s = (time.perf_counter() - t0) / n
-                model = build_model(world, config)
                 converged = [r for r in results if r.converged]
                 regrets = [
                     r.regret["relative_regret"] for r in results if r.regret["relative_regret"] is not None
