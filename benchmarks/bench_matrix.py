@@ -16,11 +16,10 @@ import platform
 import time
 
 import numpy as np
-
-from planner.config import ALGORITHMS, STATE_MODELS
-from planner.plan import PlanRequest, plan_many
-from planner.protocols import protocol_config
-from worlds import resolve_world
+from iqlsim.planner.config import ALGORITHMS, STATE_MODELS
+from iqlsim.planner.plan import PlanRequest, plan_many
+from iqlsim.planner.protocols import protocol_config
+from iqlsim.worlds import resolve_world
 
 WORLDS = ("two_walls", "mixed_obstacles")
 

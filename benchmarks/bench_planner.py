@@ -33,15 +33,15 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from iqlsim.planner import kernel
+from iqlsim.planner.config import ALGORITHMS
+from iqlsim.planner.model import build_model
+from iqlsim.planner.protocols import protocol_config
+from iqlsim.planner.train import RunSpec, kernel_tables, train_batch, train_run_with_q
+from iqlsim.planner.train_loop import train_one
+from iqlsim.worlds import load_world, resolve_world
 
 from iqlsim.cli import main as iqlsim_main
-from planner import kernel
-from planner.config import ALGORITHMS
-from planner.model import build_model
-from planner.protocols import protocol_config
-from planner.train import RunSpec, kernel_tables, train_batch, train_run_with_q
-from planner.train_loop import train_one
-from worlds import load_world, resolve_world
 
 WORLDS = ("two_walls", "mixed_obstacles")
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,7 +50,7 @@ REPEATS = 3
 _FIRST_CALL = """
 import json, time
 from iqlsim.cli import main as iqlsim_main
-from planner import kernel
+from iqlsim.planner import kernel
 start = time.perf_counter()
 kernel.warm_up()
 seconds = time.perf_counter() - start

@@ -22,15 +22,14 @@ import time
 
 import matplotlib.pyplot as plt
 import numpy as np
-
-from planner.config import PlannerConfig
-from planner.plan import plan
-from sim.config import SimConfig
-from sim.render import SnapshotStudio, clearance_figure, final_pose, torque_figure
-from sim.runner import simulate
-from sim.stepper import Stepper
-from worlds import resolve_world
-from worlds.generate import random_world
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.plan import plan
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.render import SnapshotStudio, clearance_figure, final_pose, torque_figure
+from iqlsim.sim.runner import simulate
+from iqlsim.sim.stepper import Stepper
+from iqlsim.worlds import resolve_world
+from iqlsim.worlds.generate import random_world
 
 WORLDS = ("two_walls", "mixed_obstacles")
 RANDOM_SIZES = (20, 64, 128, 256)

@@ -12,14 +12,14 @@ def make_diffdrive(world=None, waypoints_m=None, plan=None, config=None, robot=N
     """``DiffDrive-v0``: a :class:`sim.diffdrive_env.DiffDriveEnv`. Given a world but no path
     (``waypoints_m`` or ``plan``), the exact shortest path for the robot, planned in its
     configuration space, so that the robot does not drive a straight line through the walls."""
-    from sim.diffdrive_env import DiffDriveEnv
+    from iqlsim.sim.diffdrive_env import DiffDriveEnv
 
     if world is not None and waypoints_m is None and plan is None:
-        from planner.config import PlannerConfig
-        from planner.plan import plan as make_plan
-        from sim.fit import robot_world
-        from sim.robots import resolve_robot
-        from worlds import resolve_world
+        from iqlsim.planner.config import PlannerConfig
+        from iqlsim.planner.plan import plan as make_plan
+        from iqlsim.sim.fit import robot_world
+        from iqlsim.sim.robots import resolve_robot
+        from iqlsim.worlds import resolve_world
 
         loaded = resolve_world(world) if isinstance(world, str) else world
         robot_config = config if config is not None else resolve_robot(robot or "default").config()
@@ -33,7 +33,7 @@ def register_envs() -> None:
     if GRID_ENV_ID not in registered:
         gymnasium.register(
             id=GRID_ENV_ID,
-            entry_point="planner.grid_env:GridEnv",
+            entry_point="iqlsim.planner.grid_env:GridEnv",
             # None: the env truncates itself after the learners' episode budget on its world.
             max_episode_steps=None,
         )

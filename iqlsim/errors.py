@@ -13,8 +13,8 @@ def user_errors() -> tuple[type[Exception], ...]:
     Each package raises its own specific error deep inside; this is the one place that knows
     them all, so the CLI never shows a traceback for a user mistake.
     """
-    from planner.config import ConfigError
-    from sim.errors import SimError
-    from worlds import WorldError
+    from iqlsim.planner.config import ConfigError
+    from iqlsim.sim.errors import SimError
+    from iqlsim.worlds import WorldError
 
     return (UsageError, WorldError, ConfigError, SimError)

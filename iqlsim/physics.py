@@ -25,12 +25,12 @@ import numpy as np
 from tqdm import tqdm
 
 from iqlsim.report import ALGO_LABELS
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.errors import SimError
+from iqlsim.sim.result import METRIC_KEYS
 from iqlsim.stats import VERDICTS, claim_verdict, mean_sd
-from sim.config import SimConfig
-from sim.errors import SimError
-from sim.result import METRIC_KEYS
-from worlds import World
-from worlds.frames import world_frame
+from iqlsim.worlds import World
+from iqlsim.worlds.frames import world_frame
 
 PATH_EVERY_ROWS = 6
 """Driven-path points kept for the figure: every 6th control step (0.2 s at 30 Hz)."""
@@ -60,7 +60,7 @@ CLAIMS = (
 # -- (a) simulate many runs ---------------------------------------------------------------
 def physics_by_robot(run: dict) -> dict[str, dict]:
     """``run``'s physics per robot name (results before robots hold one dict: the default's)."""
-    from sim.robots import DEFAULT_ROBOT
+    from iqlsim.sim.robots import DEFAULT_ROBOT
 
     physics = run.get("physics")
     if not isinstance(physics, dict) or not physics:
@@ -106,7 +106,7 @@ def simulate_path(world: World, waypoints_m: np.ndarray, config: SimConfig) -> d
 
 def _simulate_one(task: tuple[World, np.ndarray | None, SimConfig]) -> dict:
     """One run in this process, with a physics client of its own (workers share nothing)."""
-    from sim.runner import simulate
+    from iqlsim.sim.runner import simulate
 
     world, waypoints_m, config = task
     if waypoints_m is None or len(waypoints_m) < 2:
@@ -408,8 +408,8 @@ def median_run_snapshot(
     The median run (:func:`median_run`) is simulated again, which reproduces its trace exactly
     (the physics is deterministic), and drawn with its plan and driven path.
     """
-    from sim.render import snapshots
-    from sim.runner import simulate
+    from iqlsim.sim.render import snapshots
+    from iqlsim.sim.runner import simulate
 
     chosen = median_run(runs, key)
     waypoints = _centres(world, chosen)
@@ -430,7 +430,7 @@ def driven_paths_figure(world: World, runs_with_traces: list[dict]) -> np.ndarra
 
     Each run needs ``algo`` and ``physics["driven_path_m"]`` (as :func:`simulate_runs` gives).
     """
-    from sim.render import driven_paths_image
+    from iqlsim.sim.render import driven_paths_image
 
     paths: dict[str, list[np.ndarray]] = {}
     for run in runs_with_traces:

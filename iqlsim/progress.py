@@ -15,9 +15,9 @@ from typing import Any, TextIO
 
 from tqdm import tqdm
 
-from planner.config import REFERENCES
-from planner.protocols import parse_protocol
-from planner.train import TrainProgress, TrainResult
+from iqlsim.planner.config import REFERENCES
+from iqlsim.planner.protocols import parse_protocol
+from iqlsim.planner.train import TrainProgress, TrainResult
 
 #: Seconds between two plain progress lines (stderr not a terminal).
 LINE_INTERVAL_S = 5.0

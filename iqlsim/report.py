@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from iqlsim.paper import PAPER_TABLE_1
+from iqlsim.planner.config import ALGORITHMS, REFERENCES
 from iqlsim.stats import (
     BOOTSTRAP_RESAMPLES,
     FAMILY_LEVEL,
@@ -29,7 +30,6 @@ from iqlsim.stats import (
     family_verdicts,
     mean_sd,
 )
-from planner.config import ALGORITHMS, REFERENCES
 
 ALGO_LABELS = {
     "cql": "CQL",

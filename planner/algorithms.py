@@ -19,10 +19,9 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-
-from planner.config import ALGORITHMS, ConfigError
-from planner.field import potential_field, wave_activity
-from planner.model import N_HEADINGS, NO_HEADING, GridModel
+from iqlsim.planner.config import ALGORITHMS, ConfigError
+from iqlsim.planner.field import potential_field, wave_activity
+from iqlsim.planner.model import N_HEADINGS, NO_HEADING, GridModel
 
 
 @dataclass(frozen=True)

@@ -20,9 +20,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from planner.config import MAX_COUNT, PlannerConfig
-from worlds import World
-from worlds.lattice import step_distances
+from iqlsim.planner.config import MAX_COUNT, PlannerConfig
+from iqlsim.worlds import World
+from iqlsim.worlds.lattice import step_distances
 
 MIN_EPISODE_STEPS = 1000
 MIN_ROUTE_MOVES = 25

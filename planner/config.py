@@ -128,7 +128,7 @@ class PlannerConfig:
             value = getattr(self, name)
             return ConfigError(f"--{name.replace('_', '-')} {value!r}: {why}")
 
-        from planner.protocols import parse_protocol  # protocols builds on this module
+        from iqlsim.planner.protocols import parse_protocol  # protocols builds on this module
 
         parse_protocol(self.protocol)
 

@@ -6,10 +6,9 @@ Both are arrays indexed [y, x] over the world's cells.
 from __future__ import annotations
 
 import numpy as np
-
-from planner.config import PlannerConfig
-from planner.model import MOVE_LENGTH, GridModel, obstacle_distance_cells
-from worlds import World
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.model import MOVE_LENGTH, GridModel, obstacle_distance_cells
+from iqlsim.worlds import World
 
 
 def potential_field(world: World, config: PlannerConfig) -> np.ndarray:

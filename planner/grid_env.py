@@ -6,11 +6,10 @@ from typing import Any
 
 import gymnasium as gym
 from gymnasium import spaces
-
-from planner.config import PlannerConfig
-from planner.model import N_HEADINGS, NO_HEADING, build_model
-from worlds import ACTION_NAMES, World, resolve_world
-from worlds.render import render_world
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.model import N_HEADINGS, NO_HEADING, build_model
+from iqlsim.worlds import ACTION_NAMES, World, resolve_world
+from iqlsim.worlds.render import render_world
 
 
 class GridEnv(gym.Env):

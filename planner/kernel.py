@@ -620,7 +620,7 @@ def warm_up() -> None:
     next_full[:N_HEADINGS, right] = N_HEADINGS + right
     legal = np.zeros((2, N_ACTIONS), dtype=np.bool_)
     legal[0, right] = True
-    from planner import stream  # (it imports this module's constants)
+    from iqlsim.planner import stream  # (it imports this module's constants)
 
     q = np.zeros((2, N_ACTIONS))
     row_hi, row_lo, increment = stream.stream_start(0)

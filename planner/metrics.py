@@ -6,10 +6,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-
-from planner.config import PlannerConfig
-from planner.model import TURN_CLASS, clearance_cells
-from worlds import MOVES, World
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.model import TURN_CLASS, clearance_cells
+from iqlsim.worlds import MOVES, World
 
 _ACTION_OF_MOVE = {move: action for action, move in enumerate(MOVES)}
 

@@ -17,11 +17,10 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-
-from planner.budget import Budget, map_budget
-from planner.config import PlannerConfig
-from worlds import MOVES, N_ACTIONS, World
-from worlds.lattice import legal_moves
+from iqlsim.planner.budget import Budget, map_budget
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.worlds import MOVES, N_ACTIONS, World
+from iqlsim.worlds.lattice import legal_moves
 
 N_HEADINGS = N_ACTIONS + 1
 NO_HEADING = N_ACTIONS

@@ -22,12 +22,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from iqlsim.planner.algorithms import get_algorithm
+from iqlsim.planner.metrics import path_actions
+from iqlsim.planner.model import N_HEADINGS, GridModel
+from iqlsim.planner.train import discounted_return, greedy_full_path
 from numba import njit
-
-from planner.algorithms import get_algorithm
-from planner.metrics import path_actions
-from planner.model import N_HEADINGS, GridModel
-from planner.train import discounted_return, greedy_full_path
 
 #: Value iteration stops when no Q entry moves by more than this (the rewards are O(1..100)).
 VI_TOLERANCE = 1e-11

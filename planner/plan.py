@@ -13,18 +13,17 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from planner.algorithms import get_algorithm
-from planner.config import ALGORITHMS, REFERENCES, PlannerConfig
-from planner.metrics import path_metrics
-from planner.model import GridModel, build_model
-from planner.optimum import Optimum, learner_optimum, path_regret
-from planner.protocols import PROTOCOL_FIELDS
-from planner.reference import reference_path
-from planner.train import RunSpec, TrainProgress, TrainResult, train_batch
-from worlds import World
-from worlds.frames import world_frame
-from worlds.world import portable_source
+from iqlsim.planner.algorithms import get_algorithm
+from iqlsim.planner.config import ALGORITHMS, REFERENCES, PlannerConfig
+from iqlsim.planner.metrics import path_metrics
+from iqlsim.planner.model import GridModel, build_model
+from iqlsim.planner.optimum import Optimum, learner_optimum, path_regret
+from iqlsim.planner.protocols import PROTOCOL_FIELDS
+from iqlsim.planner.reference import reference_path
+from iqlsim.planner.train import RunSpec, TrainProgress, TrainResult, train_batch
+from iqlsim.worlds import World
+from iqlsim.worlds.frames import world_frame
+from iqlsim.worlds.world import portable_source
 
 ALL_ALGOS = ALGORITHMS + REFERENCES
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from planner.config import ConfigError, PlannerConfig
+from iqlsim.planner.config import ConfigError, PlannerConfig
 
 _PAPER: dict[str, Any] = dict(
     epsilon=0.5,

@@ -12,10 +12,9 @@ from __future__ import annotations
 import heapq
 
 import numpy as np
+from iqlsim.planner.config import ConfigError
+from iqlsim.planner.model import MOVE_LENGTH, N_HEADINGS, NO_HEADING, TURN_CLASS, GridModel
 from numba import njit
-
-from planner.config import ConfigError
-from planner.model import MOVE_LENGTH, N_HEADINGS, NO_HEADING, TURN_CLASS, GridModel
 
 REFERENCE_ALGOS = ("shortest", "optimal")
 

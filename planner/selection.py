@@ -10,9 +10,8 @@ specified algorithm that both sides compute operation for operation.
 from __future__ import annotations
 
 import numpy as np
-
-from planner import fastexp
-from worlds import N_ACTIONS
+from iqlsim.planner import fastexp
+from iqlsim.worlds import N_ACTIONS
 
 # Columns of the per-step uniform draws of one run; the heuristic tries follow.
 U_EXPLORE, U_EXPLOIT, U_UNIFORM, U_TRIES = 0, 1, 2, 3

@@ -34,13 +34,12 @@ from functools import lru_cache, partial
 from typing import NamedTuple
 
 import numpy as np
-
-from planner import kernel
-from planner.algorithms import get_algorithm, initial_q_table
-from planner.fastexp import temperature_scale
-from planner.model import N_HEADINGS, NO_HEADING, GridModel
-from planner.selection import epsilon_at, n_uniforms, temperature_at
-from planner.stream import jumps, stream_start
+from iqlsim.planner import kernel
+from iqlsim.planner.algorithms import get_algorithm, initial_q_table
+from iqlsim.planner.fastexp import temperature_scale
+from iqlsim.planner.model import N_HEADINGS, NO_HEADING, GridModel
+from iqlsim.planner.selection import epsilon_at, n_uniforms, temperature_at
+from iqlsim.planner.stream import jumps, stream_start
 
 #: The plain loop draws each run's uniforms from its generator in blocks of this many steps
 #: (one stream, however it is cut; the kernel reads it number by number, planner.stream).

@@ -14,11 +14,10 @@ algorithm (numpy's and libm's ``exp`` differ in the last bit), and the step size
 from __future__ import annotations
 
 import numpy as np
-
-from planner.algorithms import get_algorithm, initial_q_table
-from planner.model import N_HEADINGS
-from planner.selection import epsilon_at, n_uniforms, select_actions, temperature_at
-from planner.train import (
+from iqlsim.planner.algorithms import get_algorithm, initial_q_table
+from iqlsim.planner.model import N_HEADINGS
+from iqlsim.planner.selection import epsilon_at, n_uniforms, select_actions, temperature_at
+from iqlsim.planner.train import (
     DRAW_BLOCK_STEPS,
     EpisodeStarts,
     RunSpec,
@@ -26,7 +25,7 @@ from planner.train import (
     greedy_evaluation,
     make_tracker,
 )
-from planner.updates import q_learning_target, sarsa_target, step_size, td_step
+from iqlsim.planner.updates import q_learning_target, sarsa_target, step_size, td_step
 
 
 def train_one(spec: RunSpec) -> TrainResult:

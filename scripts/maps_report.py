@@ -35,19 +35,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from iqlsim.planner.algorithms import get_algorithm, initial_q_table
+from iqlsim.planner.config import ALGORITHMS
+from iqlsim.planner.model import N_HEADINGS, GridModel, build_model
+from iqlsim.planner.optimum import learner_optimum
+from iqlsim.planner.plan import PlanRequest, PlanResult, plan_many
+from iqlsim.planner.protocols import protocol_config, protocol_label
+from iqlsim.planner.reference import reference_path
+from iqlsim.planner.train import RunSpec, train_run_with_q
+from iqlsim.worlds import World, load_world
+from iqlsim.worlds.lattice import step_distances
 
 from iqlsim.cli import main as iqlsim_main
 from iqlsim.io import write_text_atomic
-from planner.algorithms import get_algorithm, initial_q_table
-from planner.config import ALGORITHMS
-from planner.model import N_HEADINGS, GridModel, build_model
-from planner.optimum import learner_optimum
-from planner.plan import PlanRequest, PlanResult, plan_many
-from planner.protocols import protocol_config, protocol_label
-from planner.reference import reference_path
-from planner.train import RunSpec, train_run_with_q
-from worlds import World, load_world
-from worlds.lattice import step_distances
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPS = ROOT / "tests" / "fixtures" / "maps"

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from sim.errors import SimError
+from iqlsim.sim.errors import SimError
 
 CollisionPolicy = Literal["stop", "continue"]
 ChassisShape = Literal["cylinder", "box"]

@@ -19,9 +19,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from sim.config import SimConfig
-from sim.kinematics import clip, wheel_speeds_from_twist, wrap_angle
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.kinematics import clip, wheel_speeds_from_twist, wrap_angle
 
 
 def suffix_lengths_m(waypoints_m: np.ndarray) -> np.ndarray:

@@ -8,11 +8,10 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-
-from sim.config import SimConfig
-from sim.controller import PDFollower, advance_waypoint, path_left_m, suffix_lengths_m
-from sim.stepper import Measurement, Stepper
-from worlds import World, parse_world, resolve_world
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.controller import PDFollower, advance_waypoint, path_left_m, suffix_lengths_m
+from iqlsim.sim.stepper import Measurement, Stepper
+from iqlsim.worlds import World, parse_world, resolve_world
 
 #: The observation vector, in order.
 OBSERVATION_FIELDS = (
@@ -56,7 +55,7 @@ def plan_waypoints_m(plan, world: World) -> np.ndarray:
     checked against ``world``, sim.plan_file), or a plan object or dict with its ``waypoints``
     cells (a :class:`planner.plan.PlanResult`)."""
     if isinstance(plan, (str, Path)):
-        from sim.plan_file import read_plan
+        from iqlsim.sim.plan_file import read_plan
 
         return np.asarray(read_plan(plan, world).waypoints_m, dtype=float)
     cells = plan.get("waypoints") if isinstance(plan, dict) else getattr(plan, "waypoints", None)
@@ -130,7 +129,7 @@ class DiffDriveEnv(gymnasium.Env):
         if robot is not None and config is not None:
             raise ValueError("give either robot (a preset name or robot file) or config, not both")
         if robot is not None:
-            from sim.robots import resolve_robot
+            from iqlsim.sim.robots import resolve_robot
 
             config = resolve_robot(robot).config()
         self.config = (config or SimConfig()).validate()
@@ -259,7 +258,7 @@ class DiffDriveEnv(gymnasium.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from sim.render import top_down_snapshot
+        from iqlsim.sim.render import top_down_snapshot
 
         x, y = self._path_xy[-1]
         state = self.last_measurement.state

@@ -19,12 +19,12 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from sim.config import SimConfig
-from sim.errors import SimError
-from worlds import World
-from worlds.cspace import bottleneck, clearance_cells, inflate, passing_cell_size_m
-from worlds.frames import world_frame
-from worlds.lattice import reachable
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.errors import SimError
+from iqlsim.worlds import World
+from iqlsim.worlds.cspace import bottleneck, clearance_cells, inflate, passing_cell_size_m
+from iqlsim.worlds.frames import world_frame
+from iqlsim.worlds.lattice import reachable
 
 FIT = "fit"
 """``--cell-size fit``: the world's cells, enlarged to the centimetre as far as the robot needs."""
@@ -61,7 +61,7 @@ def scaled(world: World, cell_size: float | str | None, config: SimConfig) -> Wo
 
 
 def _presets_needing_at_most(clearance_m: float) -> list[str]:
-    from sim.robots import resolve_robot, robot_names
+    from iqlsim.sim.robots import resolve_robot, robot_names
 
     return [name for name in robot_names() if resolve_robot(name).config().clearance_needed_m <= clearance_m]
 

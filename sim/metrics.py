@@ -11,9 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from sim.kinematics import wrap_angle
-from sim.trace import Trace
+from iqlsim.sim.kinematics import wrap_angle
+from iqlsim.sim.trace import Trace
 
 
 @dataclass(frozen=True)

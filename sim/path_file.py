@@ -21,10 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-
-from sim.errors import SimError
-from worlds import World
-from worlds.frames import world_frame
+from iqlsim.sim.errors import SimError
+from iqlsim.worlds import World
+from iqlsim.worlds.frames import world_frame
 
 FORMATS = ("nav_path", "csv")
 SNAP_M = 1e-6

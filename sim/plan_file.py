@@ -13,10 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from sim.errors import SimError
-from worlds import World
-from worlds.frames import GRID, world_frame
+from iqlsim.sim.errors import SimError
+from iqlsim.worlds import World
+from iqlsim.worlds.frames import GRID, world_frame
 
 _REQUIRED = {
     "world": str,

@@ -22,15 +22,14 @@ matplotlib.use("Agg")  # headless: no display on this machine or in CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pybullet  # noqa: E402
-
-from sim.config import SimConfig  # noqa: E402
-from sim.errors import SimError  # noqa: E402
-from sim.quiet import silenced_c_output  # noqa: E402
-from sim.robot import Robot  # noqa: E402
-from sim.scene import build_scene, connect  # noqa: E402
-from sim.trace import Trace  # noqa: E402
-from worlds import World  # noqa: E402
-from worlds.render import GOAL_RGB, PATH_RGB, START_RGB, cell_centre_px, render_world  # noqa: E402
+from iqlsim.sim.config import SimConfig  # noqa: E402
+from iqlsim.sim.errors import SimError  # noqa: E402
+from iqlsim.sim.quiet import silenced_c_output  # noqa: E402
+from iqlsim.sim.robot import Robot  # noqa: E402
+from iqlsim.sim.scene import build_scene, connect  # noqa: E402
+from iqlsim.sim.trace import Trace  # noqa: E402
+from iqlsim.worlds import World  # noqa: E402
+from iqlsim.worlds.render import GOAL_RGB, PATH_RGB, START_RGB, cell_centre_px, render_world  # noqa: E402
 
 DRIVEN_RGB = (220, 40, 40)
 GRID_RGB = (170, 170, 165)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim.metrics import PerWheel, TraceMetrics
+from iqlsim.sim.metrics import PerWheel, TraceMetrics
 
 #: Why a run ended short of the goal (``failure`` is None when it reached it).
 FAILURES = ("collision", "stuck", "timeout", "plan_incomplete")

@@ -11,16 +11,15 @@ from importlib import resources
 from pathlib import Path
 
 import pybullet
-
-from sim.config import SimConfig
-from sim.scene import ALL_GROUPS, FLOOR_GROUP, ROBOT_GROUP, WHEEL_GROUP
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.scene import ALL_GROUPS, FLOOR_GROUP, ROBOT_GROUP, WHEEL_GROUP
 
 LEFT, RIGHT = 0, 1
 
 
 def urdf_text(config: SimConfig) -> str:
     """The robot's URDF with sizes, masses and inertias from ``config`` (solid-body inertias)."""
-    template = resources.files("sim").joinpath("assets/diffdrive.urdf").read_text(encoding="utf-8")
+    template = resources.files("iqlsim.sim").joinpath("assets/diffdrive.urdf").read_text(encoding="utf-8")
     h, m = config.chassis_height_m, config.chassis_mass_kg
     wr, ww, wm = config.wheel_radius_m, config.wheel_width_m, config.wheel_mass_kg
     # Chassis bottom sits ground_clearance above the floor; the base origin is at axle height.

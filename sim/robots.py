@@ -20,9 +20,8 @@ from importlib import resources
 from pathlib import Path
 
 import yaml
-
-from sim.config import SimConfig, number_problem
-from sim.errors import SimError
+from iqlsim.sim.config import SimConfig, number_problem
+from iqlsim.sim.errors import SimError
 
 #: SimConfig fields a robot file may set: the body, the drive, its limits and its speed loop.
 ROBOT_FIELDS = (
@@ -85,7 +84,7 @@ class Robot:
 
 def robot_names() -> list[str]:
     """The bundled robots, by name."""
-    folder = resources.files("sim").joinpath("robots")
+    folder = resources.files("iqlsim.sim").joinpath("robots")
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
@@ -97,7 +96,7 @@ def resolve_robot(spec: str) -> Robot:
     if spec.endswith((".yaml", ".yml")) or "/" in spec or Path(spec).is_file():
         return load_robot(spec)
     if spec in robot_names():
-        return load_robot(str(resources.files("sim").joinpath("robots", f"{spec}.yaml")))
+        return load_robot(str(resources.files("iqlsim.sim").joinpath("robots", f"{spec}.yaml")))
     raise RobotError(
         f"--robot {spec}: no such robot file or bundled robot (give a robot .yaml file or one of: "
         f"{', '.join([DEFAULT_ROBOT, *robot_names()])})"

@@ -9,14 +9,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from sim.config import SimConfig
-from sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
-from sim.errors import SimError
-from sim.metrics import trace_metrics
-from sim.result import SimResult
-from sim.trace import Trace
-from worlds import World
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
+from iqlsim.sim.errors import SimError
+from iqlsim.sim.metrics import trace_metrics
+from iqlsim.sim.result import SimResult
+from iqlsim.sim.trace import Trace
+from iqlsim.worlds import World
 
 
 @dataclass(frozen=True, eq=False)

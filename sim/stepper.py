@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim.config import SimConfig
-from sim.kinematics import clip
-from sim.robot import Robot, RobotState
-from sim.scene import Scene, build_scene, connect
-from worlds import World
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.kinematics import clip
+from iqlsim.sim.robot import Robot, RobotState
+from iqlsim.sim.scene import Scene, build_scene, connect
+from iqlsim.worlds import World
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,7 @@ import io
 from dataclasses import dataclass, fields
 
 import numpy as np
-
-from worlds.frames import GRID, Frame
+from iqlsim.worlds.frames import GRID, Frame
 
 #: The columns of ``trace.csv``, in order (docs/simulation.md defines each).
 TRACE_COLUMNS = (

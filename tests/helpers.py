@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from worlds import World, parse_world
+from iqlsim.worlds import World, parse_world
 
 
 def grid_world(*rows: str, name: str = "tiny", cell_size: float = 0.5) -> World:

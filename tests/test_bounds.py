@@ -29,7 +29,7 @@ def test_compare_refuses_a_thousand_workers(tmp_path, capsys):
 
 
 def test_more_workers_than_runs_start_only_as_many(monkeypatch):
-    import planner.train as train
+    import iqlsim.planner.train as train
 
     seen = []
 
@@ -39,10 +39,10 @@ def test_more_workers_than_runs_start_only_as_many(monkeypatch):
             super().__init__(max_workers=max_workers, **kwargs)
 
     monkeypatch.setattr(train, "ProcessPoolExecutor", Recording)
-    from planner.config import PlannerConfig
-    from planner.model import build_model
-    from planner.train import RunSpec, train_batch
-    from worlds import resolve_world
+    from iqlsim.planner.config import PlannerConfig
+    from iqlsim.planner.model import build_model
+    from iqlsim.planner.train import RunSpec, train_batch
+    from iqlsim.worlds import resolve_world
 
     model = build_model(resolve_world("two_walls"), PlannerConfig(protocol="paper").validate())
     train_batch([RunSpec(model, "cql", seed) for seed in range(2)], jobs=64)

@@ -8,10 +8,11 @@ import subprocess
 import sys
 
 import cv2
+import iqlsim.planner.train
 import pytest
 
 import iqlsim.progress
-import planner.train
+from iqlsim import planner
 from iqlsim.cli import main
 from iqlsim.io import dumps_json
 

@@ -3,15 +3,14 @@
 import numpy as np
 import pytest
 from helpers import SMALL, TRAP
-
-from planner.budget import MIN_EPISODE_STEPS, map_budget, route_moves
-from planner.config import ConfigError, PlannerConfig
-from planner.model import build_model
-from planner.plan import plan
-from planner.protocols import protocol_config
-from planner.reference import reference_path
-from worlds import resolve_world
-from worlds.generate import random_world
+from iqlsim.planner.budget import MIN_EPISODE_STEPS, map_budget, route_moves
+from iqlsim.planner.config import ConfigError, PlannerConfig
+from iqlsim.planner.model import build_model
+from iqlsim.planner.plan import plan
+from iqlsim.planner.protocols import protocol_config
+from iqlsim.planner.reference import reference_path
+from iqlsim.worlds import resolve_world
+from iqlsim.worlds.generate import random_world
 
 
 @pytest.mark.parametrize("world", [SMALL, TRAP, resolve_world("corridors"), resolve_world("u_trap")])

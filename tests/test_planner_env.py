@@ -4,15 +4,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from iqlsim.planner.budget import map_budget
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.grid_env import GridEnv
+from iqlsim.planner.metrics import path_actions, path_metrics
+from iqlsim.planner.model import build_model
+from iqlsim.planner.reference import reference_path
+from iqlsim.worlds import resolve_world
 
 import iqlsim  # noqa: F401  (registers the env ids)
-from planner.budget import map_budget
-from planner.config import PlannerConfig
-from planner.grid_env import GridEnv
-from planner.metrics import path_actions, path_metrics
-from planner.model import build_model
-from planner.reference import reference_path
-from worlds import resolve_world
 
 STATES = ["cell", "cell_heading"]
 

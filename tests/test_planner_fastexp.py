@@ -5,9 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from iqlsim.planner import fastexp, kernel
 from numba import njit
-
-from planner import fastexp, kernel
 
 
 @njit
@@ -63,7 +62,7 @@ def test_the_edges():
 
 
 def test_temperatures_too_small_for_the_scale_are_refused():
-    from planner.config import MIN_TEMPERATURE, ConfigError, PlannerConfig
+    from iqlsim.planner.config import MIN_TEMPERATURE, ConfigError, PlannerConfig
 
     assert math.isfinite(fastexp.temperature_scale(MIN_TEMPERATURE))
     assert fastexp.weights(np.array([0.0]), fastexp.temperature_scale(MIN_TEMPERATURE))[0] == 1.0

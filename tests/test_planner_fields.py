@@ -5,13 +5,12 @@ import math
 import numpy as np
 import pytest
 from helpers import grid_world
-
-from planner.algorithms import get_algorithm, initial_q_table
-from planner.config import PlannerConfig
-from planner.field import potential_field, wave_activity
-from planner.metrics import path_metrics
-from planner.model import build_model
-from planner.reference import reference_path
+from iqlsim.planner.algorithms import get_algorithm, initial_q_table
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.field import potential_field, wave_activity
+from iqlsim.planner.metrics import path_metrics
+from iqlsim.planner.model import build_model
+from iqlsim.planner.reference import reference_path
 
 # 3 x 3, obstacle in the middle of the top row; start bottom-left, goal top-right.
 TINY = ("..G", "...", "S#.")

@@ -9,27 +9,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import TRAP
-
-from planner import kernel, stream
-from planner.algorithms import get_algorithm, initial_q_table
-from planner.config import PlannerConfig
-from planner.fastexp import temperature_scale
-from planner.model import build_model
-from planner.selection import (
+from iqlsim.planner import kernel, stream
+from iqlsim.planner.algorithms import get_algorithm, initial_q_table
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.fastexp import temperature_scale
+from iqlsim.planner.model import build_model
+from iqlsim.planner.selection import (
     boltzmann_weights,
     greedy_random_ties,
     improved_random_exploration,
     sample_boltzmann,
     select_actions,
 )
-from planner.train import (
+from iqlsim.planner.train import (
     DRAW_BLOCK_STEPS,
     RunSpec,
     discounted_return,
     greedy_full_path,
     train_batch,
 )
-from planner.updates import step_size
+from iqlsim.planner.updates import step_size
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -229,8 +228,8 @@ def test_the_kernel_is_compiled_for_one_argument_signature():
 _CACHE_PROBE = """
 import json, time
 start = time.perf_counter()
-from planner import kernel
-from planner.algorithms import get_algorithm, initial_q_table
+from iqlsim.planner import kernel
+from iqlsim.planner.algorithms import get_algorithm, initial_q_table
 kernel.warm_up()
 stats = kernel.train_run.stats
 print(json.dumps({"hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values()),
@@ -268,4 +267,4 @@ def test_everything_compiled_into_the_kernel_is_defined_in_its_module():
     for name, value in vars(kernel).items():
         function = getattr(value, "py_func", None) or getattr(value, "_defn", None)
         if function is not None:
-            assert function.__module__ == "planner.kernel", name
+            assert function.__module__ == "iqlsim.planner.kernel", name

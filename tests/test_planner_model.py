@@ -5,9 +5,15 @@ import math
 import numpy as np
 import pytest
 from helpers import grid_world
-
-from planner.config import PlannerConfig
-from planner.model import N_HEADINGS, NO_HEADING, build_model, clearance_cells, heuristic_actions, turn_class
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.model import (
+    N_HEADINGS,
+    NO_HEADING,
+    build_model,
+    clearance_cells,
+    heuristic_actions,
+    turn_class,
+)
 
 
 @pytest.mark.parametrize(

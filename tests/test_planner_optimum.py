@@ -5,10 +5,9 @@ import math
 import numpy as np
 import pytest
 from helpers import grid_world
-
-from planner.config import PlannerConfig
-from planner.model import N_HEADINGS, build_model
-from planner.optimum import learner_optimum, path_regret, reachable_states, value_iteration
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.model import N_HEADINGS, build_model
+from iqlsim.planner.optimum import learner_optimum, path_regret, reachable_states, value_iteration
 
 OPEN_3X3 = grid_world("..G", "...", "S..", name="open3")
 GAMMA = 0.9

@@ -5,13 +5,12 @@ import dataclasses
 import numpy as np
 import pytest
 from helpers import SMALL
-
-from planner.budget import map_budget
-from planner.config import ConfigError, PlannerConfig
-from planner.plan import plan
-from planner.protocols import PROTOCOL_FIELDS, PROTOCOLS, parse_protocol, protocol_config
-from planner.train import ConvergenceTracker
-from worlds import resolve_world
+from iqlsim.planner.budget import map_budget
+from iqlsim.planner.config import ConfigError, PlannerConfig
+from iqlsim.planner.plan import plan
+from iqlsim.planner.protocols import PROTOCOL_FIELDS, PROTOCOLS, parse_protocol, protocol_config
+from iqlsim.planner.train import ConvergenceTracker
+from iqlsim.worlds import resolve_world
 
 
 def test_the_default_configuration_is_the_settled_protocol_as_documented():
@@ -121,9 +120,9 @@ def test_iql_under_the_settled_protocol_is_not_declared_converged_on_untried_mov
 def test_the_kernel_and_the_loop_agree_on_runs_that_converge_under_path_values(algo, state):
     # The settled stop rule's converge branch (values settled and every legal move re-tested),
     # exercised: a short window so that the runs converge.
-    from planner.model import build_model
-    from planner.train import RunSpec, train_batch
-    from planner.train_loop import train_one
+    from iqlsim.planner.model import build_model
+    from iqlsim.planner.train import RunSpec, train_batch
+    from iqlsim.planner.train_loop import train_one
 
     config = protocol_config("settled@4", state=state, value_tolerance=0.5)
     model = build_model(SMALL, config)
@@ -134,7 +133,7 @@ def test_the_kernel_and_the_loop_agree_on_runs_that_converge_under_path_values(a
 
 
 def test_explicit_protocol_options_are_recorded_in_the_label():
-    from planner.protocols import protocol_label
+    from iqlsim.planner.protocols import protocol_label
 
     config = protocol_config("paper", convergence_window=20)
     assert protocol_label("paper", config) == "paper+convergence_window=20"

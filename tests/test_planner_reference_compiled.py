@@ -5,13 +5,12 @@ import heapq
 import numpy as np
 import pytest
 from helpers import SMALL, TRAP
-
-from planner.config import PlannerConfig
-from planner.model import MOVE_LENGTH, N_HEADINGS, NO_HEADING, TURN_CLASS, build_model
-from planner.optimum import value_iteration
-from planner.reference import reference_path
-from worlds import resolve_world
-from worlds.generate import random_world
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.model import MOVE_LENGTH, N_HEADINGS, NO_HEADING, TURN_CLASS, build_model
+from iqlsim.planner.optimum import value_iteration
+from iqlsim.planner.reference import reference_path
+from iqlsim.worlds import resolve_world
+from iqlsim.worlds.generate import random_world
 
 
 def plain_reference(model, kind):

@@ -4,11 +4,10 @@ import math
 
 import pytest
 from helpers import grid_world
-
-from planner.config import ConfigError, PlannerConfig
-from planner.metrics import path_actions, path_cost, path_metrics
-from planner.model import build_model
-from planner.reference import reference_path
+from iqlsim.planner.config import ConfigError, PlannerConfig
+from iqlsim.planner.metrics import path_actions, path_cost, path_metrics
+from iqlsim.planner.model import build_model
+from iqlsim.planner.reference import reference_path
 
 
 def test_shortest_on_an_empty_grid_is_the_diagonal():

@@ -4,8 +4,7 @@ import math
 
 import numpy as np
 import pytest
-
-from planner.selection import (
+from iqlsim.planner.selection import (
     U_EXPLOIT,
     U_EXPLORE,
     U_TRIES,

@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-
-from planner import kernel, stream
+from iqlsim.planner import kernel, stream
 
 
 @pytest.mark.parametrize("seed", [0, 1, 7, 2**32 + 5, 2**64 + 3, 123456789012345678901234567890])

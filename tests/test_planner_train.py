@@ -6,13 +6,11 @@ import dataclasses
 import numpy as np
 import pytest
 from helpers import SMALL, TRAP, grid_world
-
-import planner.train
-from planner.config import PlannerConfig
-from planner.model import build_model
-from planner.plan import PlanRequest, plan, plan_many
-from planner.protocols import protocol_config
-from planner.train import (
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.model import build_model
+from iqlsim.planner.plan import PlanRequest, plan, plan_many
+from iqlsim.planner.protocols import protocol_config
+from iqlsim.planner.train import (
     DRAW_BLOCK_STEPS,
     START_CHUNK_EPISODES,
     ConvergenceTracker,
@@ -20,9 +18,11 @@ from planner.train import (
     train_batch,
     train_run_with_q,
 )
-from planner.train_loop import train_one_with_q
-from planner.updates import q_learning_target, sarsa_target, td_step
-from worlds import resolve_world
+from iqlsim.planner.train_loop import train_one_with_q
+from iqlsim.planner.updates import q_learning_target, sarsa_target, td_step
+from iqlsim.worlds import resolve_world
+
+from iqlsim import planner
 
 
 def test_q_learning_and_sarsa_targets_differ_as_the_definitions_say():

@@ -91,9 +91,8 @@ def test_the_learning_curves_title_fits_a_one_world_figure():
 
 def test_the_field_colour_bar_says_what_it_shows():
     import numpy as np
-
-    from worlds import resolve_world
-    from worlds.render import render_world
+    from iqlsim.worlds import resolve_world
+    from iqlsim.worlds.render import render_world
 
     world = resolve_world("two_walls")
     field = np.linspace(0, 1, world.width * world.height).reshape(world.height, world.width)

@@ -7,9 +7,21 @@ import io
 import numpy as np
 import pytest
 from helpers import SMALL, TRAP
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.metrics import path_metrics
+from iqlsim.planner.model import build_model
+from iqlsim.planner.plan import plan
+from iqlsim.planner.protocols import protocol_config
+from iqlsim.planner.train import (
+    RunSpec,
+    TrainProgress,
+    train_batch,
+    train_run_with_q,
+)
+from iqlsim.planner.train_loop import train_one_with_q
 
 import iqlsim.progress as progress
-import planner.train
+from iqlsim import planner
 from iqlsim.progress import (
     BatchProgress,
     RunProgress,
@@ -17,18 +29,6 @@ from iqlsim.progress import (
     unconverged_hint,
     unconverged_reason,
 )
-from planner.config import PlannerConfig
-from planner.metrics import path_metrics
-from planner.model import build_model
-from planner.plan import plan
-from planner.protocols import protocol_config
-from planner.train import (
-    RunSpec,
-    TrainProgress,
-    train_batch,
-    train_run_with_q,
-)
-from planner.train_loop import train_one_with_q
 
 
 class Terminal(io.StringIO):

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from iqlsim.sim.path_file import export_path, read_path
+from iqlsim.sim.robots import resolve_robot
+from iqlsim.worlds import load_world, resolve_world
+from iqlsim.worlds.cspace import clearance_cells
+from iqlsim.worlds.frames import MAP, world_frame
+from iqlsim.worlds.lattice import legal_moves, step_distances
 
 from iqlsim.cli import main
-from sim.path_file import export_path, read_path
-from sim.robots import resolve_robot
-from worlds import load_world, resolve_world
-from worlds.cspace import clearance_cells
-from worlds.frames import MAP, world_frame
-from worlds.lattice import legal_moves, step_distances
 
 MAPS = Path(__file__).parent / "fixtures" / "maps" / "ros"
 SHARED_MAPS = ["tb3_sandbox", "map_circular", "depot", "TenByTen", "testmap"]
@@ -260,7 +260,7 @@ def test_the_diffdrive_env_takes_a_robot_by_name():
     finally:
         env.close()
     with pytest.raises(ValueError, match="either robot"):
-        from sim.config import SimConfig
-        from sim.diffdrive_env import DiffDriveEnv
+        from iqlsim.sim.config import SimConfig
+        from iqlsim.sim.diffdrive_env import DiffDriveEnv
 
         DiffDriveEnv(robot="husky", config=SimConfig())

@@ -9,9 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from iqlsim.cli import main
-from worlds.movingai import (
+from iqlsim.worlds.movingai import (
     choose_scenarios,
     octile_distances,
     octile_length,
@@ -20,7 +18,9 @@ from worlds.movingai import (
     scenario_bucket,
     to_world_cell,
 )
-from worlds.world import load_world
+from iqlsim.worlds.world import load_world
+
+from iqlsim.cli import main
 
 MOVINGAI = Path(__file__).parent / "fixtures" / "maps" / "movingai"
 ARENA = MOVINGAI / "arena.map"

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 from helpers import grid_world
+from iqlsim.sim.config import SimConfig
 
 from iqlsim.cli import main
 from iqlsim.physics import (
@@ -16,7 +17,6 @@ from iqlsim.physics import (
     simulate_runs,
 )
 from iqlsim.stats import bootstrap_difference
-from sim.config import SimConfig
 
 WORLD = grid_world(
     "........",

@@ -7,11 +7,10 @@ import math
 
 import numpy as np
 import pytest
-
-from sim.config import SimConfig
-from sim.controller import PDFollower, advance_waypoint, path_left_m, suffix_lengths_m
-from sim.errors import SimError
-from sim.kinematics import twist_from_wheel_speeds, unicycle_step, wheel_speeds_from_twist, wrap_angle
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.controller import PDFollower, advance_waypoint, path_left_m, suffix_lengths_m
+from iqlsim.sim.errors import SimError
+from iqlsim.sim.kinematics import twist_from_wheel_speeds, unicycle_step, wheel_speeds_from_twist, wrap_angle
 
 CONFIG = SimConfig()
 

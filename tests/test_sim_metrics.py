@@ -6,8 +6,7 @@ import math
 
 import numpy as np
 import pytest
-
-from sim.metrics import (
+from iqlsim.sim.metrics import (
     clearance_stats,
     count_onsets,
     cross_track_m,
@@ -20,8 +19,8 @@ from sim.metrics import (
     torque_rms_nm,
     trace_metrics,
 )
-from sim.result import METRIC_KEYS, SimResult
-from sim.trace import TRACE_COLUMNS, Trace
+from iqlsim.sim.result import METRIC_KEYS, SimResult
+from iqlsim.sim.trace import TRACE_COLUMNS, Trace
 
 DT = 0.1
 
@@ -194,7 +193,7 @@ def test_trace_csv_has_the_issue_columns_and_one_row_per_step():
 
 
 def test_trace_csv_in_a_map_frame_is_shifted_and_turned():
-    from worlds.frames import Frame
+    from iqlsim.worlds.frames import Frame
 
     trace = synthetic_trace(7)
     frame = Frame("map", -10.0, 5.0, math.pi / 2)
@@ -207,7 +206,7 @@ def test_trace_csv_in_a_map_frame_is_shifted_and_turned():
 
 
 def test_distance_to_polyline_is_the_same_in_blocks():
-    from sim import metrics
+    from iqlsim.sim import metrics
 
     rng = np.random.default_rng(4)
     points = rng.random((metrics.POLYLINE_CHUNK_POINTS * 2 + 17, 2)) * 10

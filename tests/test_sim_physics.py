@@ -8,10 +8,9 @@ import math
 import numpy as np
 import pytest
 from helpers import grid_world
-
-from sim.config import SimConfig
-from sim.runner import simulate
-from sim.stepper import Stepper
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.runner import simulate
+from iqlsim.sim.stepper import Stepper
 
 pytestmark = pytest.mark.physics
 CONFIG = SimConfig()

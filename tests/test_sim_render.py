@@ -7,13 +7,13 @@ import io
 import numpy as np
 import pytest
 from helpers import grid_world
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.render import DRIVEN_RGB, clearance_figure, driven_paths_image, snapshots, torque_figure
+from iqlsim.sim.runner import simulate
+from iqlsim.worlds.render import PATH_RGB
 from PIL import Image
 
 from iqlsim.io import write_figure_atomic
-from sim.config import SimConfig
-from sim.render import DRIVEN_RGB, clearance_figure, driven_paths_image, snapshots, torque_figure
-from sim.runner import simulate
-from worlds.render import PATH_RGB
 
 pytestmark = pytest.mark.physics
 CONFIG = SimConfig(snapshot_px=320)
@@ -94,10 +94,9 @@ def test_driven_paths_image_draws_every_planner(run):
 
 def test_renderer_choice(monkeypatch):
     import pybullet
-
-    from sim import render
-    from sim.errors import SimError
-    from sim.scene import connect
+    from iqlsim.sim import render
+    from iqlsim.sim.errors import SimError
+    from iqlsim.sim.scene import connect
 
     client = connect()
     try:
@@ -113,7 +112,7 @@ def test_renderer_choice(monkeypatch):
 
 def test_egl_snapshots_where_the_plugin_loads(run):
     """Where pybullet's EGL plugin loads (a GPU, or Mesa's software EGL), it draws the same scene."""
-    from sim.errors import SimError
+    from iqlsim.sim.errors import SimError
 
     waypoints, sim_run = run
     try:

@@ -8,15 +8,15 @@ import numpy as np
 import pybullet
 import pytest
 from helpers import grid_world
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.footprint_index import FootprintIndex, point_rectangle_distances
+from iqlsim.sim.robot import Robot
+from iqlsim.sim.runner import simulate
+from iqlsim.sim.scene import TILE_CELLS, build_scene, connect, merge_cells, tiles
+from iqlsim.sim.stepper import Stepper
+from iqlsim.worlds.generate import random_world
 
-import sim.footprint_index
-from sim.config import SimConfig
-from sim.footprint_index import FootprintIndex, point_rectangle_distances
-from sim.robot import Robot
-from sim.runner import simulate
-from sim.scene import TILE_CELLS, build_scene, connect, merge_cells, tiles
-from sim.stepper import Stepper
-from worlds.generate import random_world
+from iqlsim import sim
 
 CONFIG = SimConfig()
 

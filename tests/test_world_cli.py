@@ -8,10 +8,10 @@ import sys
 import cv2
 import numpy as np
 import pytest
+from iqlsim.worlds.lattice import reachable
+from iqlsim.worlds.world import load_world, parse_world_checked
 
 from iqlsim.cli import main
-from worlds.lattice import reachable
-from worlds.world import load_world, parse_world_checked
 
 
 def test_new_empty_world(tmp_path, capsys):
@@ -88,7 +88,7 @@ def test_render_writes_a_png_with_north_at_the_top(tmp_path, capsys):
 
 
 def test_render_field_adds_a_colour_bar(tmp_path, capsys):
-    pytest.importorskip("planner.field")
+    pytest.importorskip("iqlsim.planner.field")
     out = tmp_path / "f.png"
     assert main(["world", "render", "two_walls", "--field", "--out", str(out), "--cell-px", "12"]) == 0
     image = cv2.imread(str(out))
@@ -123,7 +123,7 @@ def test_boxed_in_warning(grid, boxed):
 
 
 def test_bundled_worlds_have_no_warnings():
-    from worlds.world import bundled_world_names, bundled_world_path, load_world_checked
+    from iqlsim.worlds.world import bundled_world_names, bundled_world_path, load_world_checked
 
     for name in bundled_world_names():
         assert load_world_checked(bundled_world_path(name))[1] == [], name
@@ -151,7 +151,7 @@ def test_import_errors_are_lines_not_tracebacks_in_a_real_process(tmp_path):
 
 
 def test_render_world_is_deterministic_and_draws_the_path():
-    from worlds.render import PATH_RGB, cell_centre_px, render_world
+    from iqlsim.worlds.render import PATH_RGB, cell_centre_px, render_world
 
     world = load_world_from_text("name: r\ngrid: |\n  ....\n  ....\n  S..G\n")
     path = [(0, 0), (1, 1), (2, 1), (3, 0)]
@@ -165,7 +165,7 @@ def test_render_world_is_deterministic_and_draws_the_path():
 
 
 def load_world_from_text(text):
-    from worlds.world import parse_world
+    from iqlsim.worlds.world import parse_world
 
     return parse_world(text)
 
@@ -173,7 +173,7 @@ def load_world_from_text(text):
 def test_the_reference_page_shows_each_bundled_world_as_it_is():
     from pathlib import Path
 
-    from worlds.world import bundled_world_names, bundled_world_path
+    from iqlsim.worlds.world import bundled_world_names, bundled_world_path
 
     page = (Path(__file__).parents[1] / "docs" / "worlds.md").read_text()
     for name in bundled_world_names():
@@ -183,7 +183,7 @@ def test_the_reference_page_shows_each_bundled_world_as_it_is():
 
 @pytest.mark.parametrize(("side", "expected"), [(5, 24), (20, 24), (64, 24), (100, 15), (192, 8), (256, 6)])
 def test_fit_cell_px_keeps_big_maps_near_1536_px(side, expected):
-    from worlds.generate import empty_world
-    from worlds.render import fit_cell_px
+    from iqlsim.worlds.generate import empty_world
+    from iqlsim.worlds.render import fit_cell_px
 
     assert fit_cell_px(empty_world(side, side)) == expected

@@ -5,8 +5,7 @@ from __future__ import annotations
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from worlds.world import KNOWN_KEYS, World, WorldError, parse_world
+from iqlsim.worlds.world import KNOWN_KEYS, World, WorldError, parse_world
 
 FUZZ = settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 KEYS = st.sampled_from([*KNOWN_KEYS, "<<", "size", ""]) | st.text(max_size=6)
@@ -72,7 +71,7 @@ def test_world_shaped_files_only_raise_world_error(rows, start, goal, style):
 @FUZZ
 @given(st.binary(max_size=200))
 def test_arbitrary_bytes_through_the_file_loader(tmp_path_factory, data):
-    from worlds.world import load_world
+    from iqlsim.worlds.world import load_world
 
     path = tmp_path_factory.mktemp("fuzz") / "fuzz.yaml"
     path.write_bytes(data)

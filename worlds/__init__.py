@@ -1,7 +1,7 @@
 """What the map is: world files, their validation and the 8-connected lattice."""
 
-from worlds.lattice import ACTION_NAMES, MOVES, N_ACTIONS, move_target, reachable
-from worlds.world import (
+from iqlsim.worlds.lattice import ACTION_NAMES, MOVES, N_ACTIONS, move_target, reachable
+from iqlsim.worlds.world import (
     Problem,
     World,
     WorldError,

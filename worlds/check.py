@@ -7,8 +7,8 @@ start, or a start walled in so tightly that most first moves are collisions.
 
 from __future__ import annotations
 
-from worlds.lattice import N_ACTIONS, legal_moves
-from worlds.world import Problem, World
+from iqlsim.worlds.lattice import N_ACTIONS, legal_moves
+from iqlsim.worlds.world import Problem, World
 
 BOXED_IN_MAX_MOVES = 2
 """A start (or goal) with at most this many legal moves of the eight is reported as boxed in."""

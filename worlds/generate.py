@@ -10,9 +10,8 @@ seed alone.
 from __future__ import annotations
 
 import numpy as np
-
-from worlds.lattice import reachable
-from worlds.world import DEFAULT_CELL_SIZE_M, World
+from iqlsim.worlds.lattice import reachable
+from iqlsim.worlds.world import DEFAULT_CELL_SIZE_M, World
 
 MAX_DRAWS = 100
 

@@ -16,11 +16,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from worlds.cspace import RobotSize
-from worlds.lattice import MOVES, N_ACTIONS, free_regions, legal_moves
-from worlds.occupancy import build_world
-from worlds.world import DEFAULT_CELL_SIZE_M, MAX_SIDE_CELLS, Problem, World, WorldError, safe_name
+from iqlsim.worlds.cspace import RobotSize
+from iqlsim.worlds.lattice import MOVES, N_ACTIONS, free_regions, legal_moves
+from iqlsim.worlds.occupancy import build_world
+from iqlsim.worlds.world import DEFAULT_CELL_SIZE_M, MAX_SIDE_CELLS, Problem, World, WorldError, safe_name
 
 PASSABLE, BLOCKED = ".GS", "@OTW"
 BUCKET_LENGTH = 4

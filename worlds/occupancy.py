@@ -12,11 +12,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from worlds.check import BOXED_IN_MAX_MOVES
-from worlds.cspace import RobotSize, bottleneck, clearance_cells, inflate
-from worlds.lattice import free_regions, legal_moves, reachable, step_distances
-from worlds.world import MAX_SIDE_CELLS, Problem, World, WorldError
+from iqlsim.worlds.check import BOXED_IN_MAX_MOVES
+from iqlsim.worlds.cspace import RobotSize, bottleneck, clearance_cells, inflate
+from iqlsim.worlds.lattice import free_regions, legal_moves, reachable, step_distances
+from iqlsim.worlds.world import MAX_SIDE_CELLS, Problem, World, WorldError
 
 _EPS = 1e-6
 """Tolerance, in pixels, for cell edges that fall on pixel edges up to float rounding."""

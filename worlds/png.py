@@ -13,10 +13,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-
-from worlds.cspace import RobotSize
-from worlds.occupancy import build_world, check_size, crop_to_free, resample_any, robot_cell_size
-from worlds.world import DEFAULT_CELL_SIZE_M, World, WorldError, safe_name
+from iqlsim.worlds.cspace import RobotSize
+from iqlsim.worlds.occupancy import build_world, check_size, crop_to_free, resample_any, robot_cell_size
+from iqlsim.worlds.world import DEFAULT_CELL_SIZE_M, World, WorldError, safe_name
 
 DARK_BELOW = 0.5
 """A pixel whose brightness (0 black .. 1 white) is below this is an obstacle."""

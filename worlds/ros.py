@@ -19,10 +19,9 @@ from typing import Any
 import cv2
 import numpy as np
 import yaml
-
-from worlds.cspace import RobotSize
-from worlds.occupancy import build_world, check_size, crop_to_free, resample_any, robot_cell_size
-from worlds.world import Problem, World, WorldError, safe_name
+from iqlsim.worlds.cspace import RobotSize
+from iqlsim.worlds.occupancy import build_world, check_size, crop_to_free, resample_any, robot_cell_size
+from iqlsim.worlds.world import Problem, World, WorldError, safe_name
 
 MODES = ("trinary", "scale", "raw")
 DEFAULT_OCCUPIED_THRESH = 0.65

@@ -16,8 +16,7 @@ from typing import Any
 
 import numpy as np
 import yaml
-
-from worlds.lattice import reachable
+from iqlsim.worlds.lattice import reachable
 
 OBSTACLE, FREE, START, GOAL = "#", ".", "S", "G"
 GRID_CHARS = OBSTACLE + FREE + START + GOAL
@@ -167,17 +166,17 @@ def safe_name(text: str) -> str:
 
 def bundled_world_names() -> list[str]:
     """Names of the worlds shipped in this package."""
-    return sorted(p.name[:-5] for p in resources.files("worlds").iterdir() if p.name.endswith(".yaml"))
+    return sorted(p.name[:-5] for p in resources.files("iqlsim.worlds").iterdir() if p.name.endswith(".yaml"))
 
 
 def bundled_world_path(name: str) -> Path:
-    return Path(str(resources.files("worlds").joinpath(f"{name}.yaml")))
+    return Path(str(resources.files("iqlsim.worlds").joinpath(f"{name}.yaml")))
 
 
 def portable_source(source: str) -> str:
     """``source`` as recorded in results: a bundled world as ``worlds/NAME.yaml`` (the same on
     every machine and checkout), any other path as it was given."""
-    package = Path(str(resources.files("worlds"))).resolve()
+    package = Path(str(resources.files("iqlsim.worlds"))).resolve()
     try:
         return str(Path("worlds") / Path(source).resolve().relative_to(package))
     except (ValueError, OSError):
@@ -533,7 +532,7 @@ def parse_world(text: str, path: str = "<text>") -> World:
 
 def parse_world_checked(text: str, path: str = "<text>") -> tuple[World, list[Problem]]:
     """Like :func:`parse_world`, also returning warnings for a legal but suspicious world."""
-    from worlds.check import check_world  # check builds on World; imported here to avoid a cycle
+    from iqlsim.worlds.check import check_world  # check builds on World; imported here to avoid a cycle
 
     parser = _Parser(text, path)
     world = parser.parse()

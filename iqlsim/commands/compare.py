@@ -34,17 +34,17 @@ from iqlsim.physics import (
     simulate_path,
     simulate_runs,
 )
+from iqlsim.planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError
+from iqlsim.planner.plan import PlanRequest, plan_many
+from iqlsim.planner.protocols import PROTOCOLS, parse_protocol
 from iqlsim.plots import figure_5a, figure_5b, learning_curves_figure
 from iqlsim.progress import BatchProgress, batch_hint, progress_mode, unconverged_reason
 from iqlsim.report import FIGURE_5A_FILE, FIGURE_5B_FILE, csv_rows, report
-from planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError
-from planner.plan import PlanRequest, plan_many
-from planner.protocols import PROTOCOLS, parse_protocol
-from sim.config import SimConfig
-from sim.fit import robot_world, scaled
-from sim.path_file import read_path
-from sim.robots import DEFAULT_ROBOT, RobotError, resolve_robot
-from worlds import World, resolve_world
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.fit import robot_world, scaled
+from iqlsim.sim.path_file import read_path
+from iqlsim.sim.robots import DEFAULT_ROBOT, RobotError, resolve_robot
+from iqlsim.worlds import World, resolve_world
 
 DEFAULT_WORLDS = ("two_walls", "mixed_obstacles")
 MAX_JOBS = 256

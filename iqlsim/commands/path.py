@@ -9,8 +9,8 @@ from pathlib import Path
 
 from iqlsim.errors import UsageError
 from iqlsim.io import write_text_atomic
-from sim.errors import SimError
-from sim.path_file import FORMATS, export_path
+from iqlsim.sim.errors import SimError
+from iqlsim.sim.path_file import FORMATS, export_path
 
 
 def _read_plan_document(path: Path) -> dict:

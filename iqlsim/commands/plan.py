@@ -10,15 +10,15 @@ from typing import Any
 
 from iqlsim.io import check_out_dir, write_json_atomic, write_png_atomic
 from iqlsim.options import add_options, from_args, seed
+from iqlsim.planner.config import REFERENCES, PlannerConfig
+from iqlsim.planner.plan import ALL_ALGOS, PlanResult, plan
+from iqlsim.planner.protocols import protocol_config, protocol_label
+from iqlsim.planner.train import TrainProgress
 from iqlsim.progress import RunProgress, warn_unconverged
-from planner.config import REFERENCES, PlannerConfig
-from planner.plan import ALL_ALGOS, PlanResult, plan
-from planner.protocols import protocol_config, protocol_label
-from planner.train import TrainProgress
-from sim.config import SimConfig
-from sim.fit import robot_world
-from worlds import World
-from worlds.render import render_world
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.fit import robot_world
+from iqlsim.worlds import World
+from iqlsim.worlds.render import render_world
 
 
 def add_plan_options(parser: argparse.ArgumentParser, exclude: tuple[str, ...] = ()) -> None:

@@ -15,8 +15,8 @@ from pathlib import Path
 from iqlsim.errors import UsageError
 from iqlsim.io import check_out_dir
 from iqlsim.physics import physics_sections, robots_of
+from iqlsim.planner.config import ALGORITHMS, REFERENCES
 from iqlsim.report import TABLE_ORDER, protocol_of
-from planner.config import ALGORITHMS, REFERENCES
 
 MAX_RESULTS_BYTES = 1 << 30
 
@@ -73,7 +73,7 @@ def _first_seen(values) -> list:
 def _description(run: dict) -> str:
     """A bundled world's description (results name bundled worlds as worlds/NAME.yaml); other
     world files are not opened: a results file may come from anywhere."""
-    from worlds.world import bundled_world_names, resolve_world
+    from iqlsim.worlds.world import bundled_world_names, resolve_world
 
     source = run.get("world_file")
     if (

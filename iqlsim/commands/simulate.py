@@ -22,14 +22,14 @@ from iqlsim.io import (
     write_figure_atomic,
 )
 from iqlsim.options import add_options, from_args, seed
-from sim.config import SimConfig
-from sim.fit import FIT, check_plan_fits, is_metric, scaled
-from sim.path_file import DrivenPath, read_path
-from sim.plan_file import Plan, read_plan
-from sim.robots import DEFAULT_ROBOT, resolve_robot, robot_names
-from worlds import World, bundled_world_names, resolve_world
-from worlds.frames import world_frame
-from worlds.world import portable_source
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.fit import FIT, check_plan_fits, is_metric, scaled
+from iqlsim.sim.path_file import DrivenPath, read_path
+from iqlsim.sim.plan_file import Plan, read_plan
+from iqlsim.sim.robots import DEFAULT_ROBOT, resolve_robot, robot_names
+from iqlsim.worlds import World, bundled_world_names, resolve_world
+from iqlsim.worlds.frames import world_frame
+from iqlsim.worlds.world import portable_source
 
 OUTPUT_FILES = (
     "sim.json",
@@ -196,8 +196,8 @@ def simulate_to_dir(
     world: World, plan: Plan | DrivenPath, config: SimConfig, out_dir: Path, video: bool = False
 ) -> dict:
     """Run the physics on a checked plan and write every output to ``out_dir``; returns sim.json's dict."""
-    from sim.render import clearance_figure, encode_video, snapshots, torque_figure
-    from sim.runner import simulate
+    from iqlsim.sim.render import clearance_figure, encode_video, snapshots, torque_figure
+    from iqlsim.sim.runner import simulate
 
     run = simulate(world, plan.waypoints_m, config)
     frame = world_frame(world)  # what the outputs' coordinates are measured in
@@ -293,7 +293,7 @@ def _world_from_plan(args: argparse.Namespace, record: dict) -> None:
 
 def _robot_from_plan(args: argparse.Namespace, record: dict) -> None:
     """``--robot`` from the robot plan.json was made for, when not given and it is a bundled one."""
-    from sim.robots import robot_names
+    from iqlsim.sim.robots import robot_names
 
     robot = record.get("robot")
     name = robot.get("name") if isinstance(robot, dict) else None

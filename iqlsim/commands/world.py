@@ -16,9 +16,9 @@ import numpy as np
 
 from iqlsim.errors import UsageError
 from iqlsim.io import write_bytes_atomic, write_png_atomic, write_text_atomic
-from worlds.check import check_world
-from worlds.cspace import RobotSize, passing_cell_size_m
-from worlds.world import (
+from iqlsim.worlds.check import check_world
+from iqlsim.worlds.cspace import RobotSize, passing_cell_size_m
+from iqlsim.worlds.world import (
     MAX_SIDE_CELLS,
     World,
     WorldError,
@@ -57,7 +57,7 @@ def _index(text: str) -> int:
 
 
 def _count(text: str) -> int:
-    from worlds.movingai import MAX_SCENARIO_PROBLEMS
+    from iqlsim.worlds.movingai import MAX_SCENARIO_PROBLEMS
 
     if not re.fullmatch(r"\d+", text.strip()) or not 1 <= int(text) <= MAX_SCENARIO_PROBLEMS:
         raise argparse.ArgumentTypeError(
@@ -152,7 +152,7 @@ def _summary(out: str, world: World) -> str:
 
 def run_validate(args: argparse.Namespace) -> int:
     """Every file gets 'ok' (plus warnings) or every one of its problems; exit 2 if any is bad."""
-    from worlds import bundled_world_names, bundled_world_path
+    from iqlsim.worlds import bundled_world_names, bundled_world_path
 
     status = 0
     for path in args.files:
@@ -179,8 +179,8 @@ FIELD_LABEL = ("U, Eq. 2", "gain/cell")
 
 def _field(world: World) -> np.ndarray:
     try:
-        from planner.config import PlannerConfig
-        from planner.field import potential_field
+        from iqlsim.planner.config import PlannerConfig
+        from iqlsim.planner.field import potential_field
     except ImportError as exc:
         raise UsageError(
             f"--field needs the planner's potential field, which cannot be imported: {exc}"
@@ -190,7 +190,7 @@ def _field(world: World) -> np.ndarray:
 
 def run_render(args: argparse.Namespace) -> int:
     world = resolve_world(args.file)
-    from worlds.render import fit_cell_px, render_world
+    from iqlsim.worlds.render import fit_cell_px, render_world
 
     cell_px = args.cell_px or fit_cell_px(world, RENDER_MAX_PX)
 
@@ -207,7 +207,7 @@ def run_render(args: argparse.Namespace) -> int:
 
 
 def run_new(args: argparse.Namespace) -> int:
-    from worlds.generate import empty_world, random_world
+    from iqlsim.worlds.generate import empty_world, random_world
 
     width, height = args.size
     name = args.name or safe_name(Path(args.out).stem)
@@ -240,7 +240,7 @@ def _import_format(args: argparse.Namespace) -> str:
 def _robot_size(spec: str | None) -> RobotSize:
     """The robot an import picks its cells and endpoints for (``--robot``, else the default
     robot that ``plan`` and ``run`` use)."""
-    from sim.robots import DEFAULT_ROBOT, resolve_robot
+    from iqlsim.sim.robots import DEFAULT_ROBOT, resolve_robot
 
     config = resolve_robot(spec or DEFAULT_ROBOT).config()
     return RobotSize(config.robot, config.footprint_radius_m, config.clearance_needed_m)
@@ -265,7 +265,7 @@ def run_import(args: argparse.Namespace) -> int:
         cell_size = passing_cell_size_m(0.5, robot.clearance_m) if args.robot else 0.5
     try:
         if fmt == "ros":
-            from worlds.ros import import_ros
+            from iqlsim.worlds.ros import import_ros
 
             world, notes = import_ros(
                 args.src,
@@ -278,7 +278,7 @@ def run_import(args: argparse.Namespace) -> int:
                 made_for_robot=args.robot is not None,
             )
         elif fmt == "movingai":
-            from worlds.movingai import import_movingai
+            from iqlsim.worlds.movingai import import_movingai
 
             what = "MovingAI (column, row) coordinates"
             world, notes = import_movingai(
@@ -293,7 +293,7 @@ def run_import(args: argparse.Namespace) -> int:
                 made_for_robot=args.robot is not None,
             )
         else:
-            from worlds.png import import_png
+            from iqlsim.worlds.png import import_png
 
             what = "pixel (column, row) coordinates"
             world, notes = import_png(
@@ -324,15 +324,15 @@ def run_export(args: argparse.Namespace) -> int:
     # The world's name becomes a file name: keep it to characters every file system accepts.
     stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", world.name).strip(".") or "world"
     if args.format == "ros":
-        from worlds.ros import export_ros
+        from iqlsim.worlds.ros import export_ros
 
         files = export_ros(world)  # map.yaml + map.pgm, the names map_server users expect
     elif args.format == "movingai":
-        from worlds.movingai import export_movingai
+        from iqlsim.worlds.movingai import export_movingai
 
         files = export_movingai(world, stem)
     else:
-        from worlds.png import export_png
+        from iqlsim.worlds.png import export_png
 
         files = export_png(world, stem)
     written = _write_files(Path(args.out), files)
@@ -346,7 +346,7 @@ def run_scenarios(args: argparse.Namespace) -> int:
             f"{args.map}: scenarios are posed on a MovingAI .map file (give a .map; "
             "'iqlsim world export FILE --format movingai --out DIR' makes one from a world)"
         )
-    from worlds.movingai import make_scenarios, scenario_bucket, scenario_text
+    from iqlsim.worlds.movingai import make_scenarios, scenario_bucket, scenario_text
 
     try:
         scenarios = make_scenarios(args.map, args.count, np.random.default_rng(args.seed))

@@ -34,16 +34,16 @@ import numpy as np
 import yaml
 
 from iqlsim.errors import UsageError
-from planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError, PlannerConfig
-from planner.protocols import PROTOCOLS, parse_protocol, protocol_config, protocol_label
-from sim.config import SimConfig
-from sim.errors import SimError
-from sim.fit import FIT, robot_world, scaled
-from sim.robots import RobotError, resolve_robot
-from worlds import World, WorldError, resolve_world
-from worlds.cspace import RobotSize
-from worlds.frames import world_frame
-from worlds.world import portable_source
+from iqlsim.planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError, PlannerConfig
+from iqlsim.planner.protocols import PROTOCOLS, parse_protocol, protocol_config, protocol_label
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.errors import SimError
+from iqlsim.sim.fit import FIT, robot_world, scaled
+from iqlsim.sim.robots import RobotError, resolve_robot
+from iqlsim.worlds import World, WorldError, resolve_world
+from iqlsim.worlds.cspace import RobotSize
+from iqlsim.worlds.frames import world_frame
+from iqlsim.worlds.world import portable_source
 
 MAX_BYTES = 256 * 1024
 MAX_SEEDS = 10_000
@@ -578,7 +578,7 @@ def _maps(reader: _Reader, node: yaml.Node) -> list[MapEntry]:
                 )
             problems = _problems(reader, keys["problems"][1]) if "problems" in keys else None
             if problems is None:
-                from worlds.movingai import scenario_count
+                from iqlsim.worlds.movingai import scenario_count
 
                 try:
                     problems = tuple(range(scenario_count(scen)))
@@ -711,7 +711,7 @@ def _load_entry(spec: SweepSpec, entry: MapEntry, robot: SimConfig | None) -> li
                 world = dataclasses.replace(world, name=entry.name)
             return [_Problem(entry.family, world.name, world, {}, entry)]
         if entry.kind == "ros":
-            from worlds.ros import import_ros
+            from iqlsim.worlds.ros import import_ros
 
             size = (
                 None
@@ -722,7 +722,7 @@ def _load_entry(spec: SweepSpec, entry: MapEntry, robot: SimConfig | None) -> li
                 entry.path, entry.cell_size, name=entry.name, robot=size, made_for_robot=robot is not None
             )
             return [_Problem(entry.family, world.name, world, {}, entry)]
-        from worlds.movingai import import_movingai
+        from iqlsim.worlds.movingai import import_movingai
 
         stem = entry.name or Path(entry.path).name.removesuffix(".map")
         if entry.problems is None:

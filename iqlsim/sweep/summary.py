@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 from iqlsim.physics import CLAIMS as PHYSICAL_CLAIMS
 from iqlsim.physics import metric_value as physics_value
+from iqlsim.planner.config import REFERENCES
 from iqlsim.report import (
     ALGO_LABELS,
     BASELINES,
@@ -25,7 +26,6 @@ from iqlsim.report import (
     protocol_of,
 )
 from iqlsim.stats import claim_verdict, mean_sd
-from planner.config import REFERENCES
 
 VERDICT_ORDER = ("held", "opposite", "not shown", "untestable")
 

@@ -38,7 +38,7 @@ def run_task(task: RunTask) -> dict[str, Any]:
     """The run's record: the plan (``results.json``'s run: a :class:`planner.plan.PlanResult`
     dict), what the sweep knows of its problem, and with robots ``physics`` by robot name."""
     from iqlsim.physics import simulate_run
-    from planner.plan import PlanRequest, plan_many
+    from iqlsim.planner.plan import PlanRequest, plan_many
 
     result = plan_many([PlanRequest(task.world, task.algo, task.seed, task.config)])[0].to_dict()
     record = {"key": task.key, "family": task.family, "problem": task.problem, **task.extra, **result}
