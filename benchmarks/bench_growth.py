@@ -53,6 +53,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+
+from iqlsim.cli import main as iqlsim_main  # noqa: E402
+from iqlsim.io import write_figure_atomic, write_text_atomic  # noqa: E402
 from iqlsim.planner import kernel  # noqa: E402
 from iqlsim.planner.model import GridModel, build_model  # noqa: E402
 from iqlsim.planner.optimum import value_iteration  # noqa: E402
@@ -61,10 +65,6 @@ from iqlsim.planner.reference import reference_path  # noqa: E402
 from iqlsim.planner.train import RunSpec, greedy_full_path, train_batch  # noqa: E402
 from iqlsim.worlds import World, load_world  # noqa: E402
 from iqlsim.worlds.generate import random_world  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-
-from iqlsim.cli import main as iqlsim_main  # noqa: E402
-from iqlsim.io import write_figure_atomic, write_text_atomic  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DEPOT_SOURCE = ROOT / "tests" / "fixtures" / "maps" / "ros" / "depot.yaml"

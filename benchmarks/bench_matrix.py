@@ -16,6 +16,7 @@ import platform
 import time
 
 import numpy as np
+
 from iqlsim.planner.config import ALGORITHMS, STATE_MODELS
 from iqlsim.planner.plan import PlanRequest, plan_many
 from iqlsim.planner.protocols import protocol_config

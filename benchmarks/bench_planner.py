@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numba
 import numpy as np
+
+from iqlsim.cli import main as iqlsim_main
 from iqlsim.planner import kernel
 from iqlsim.planner.config import ALGORITHMS
 from iqlsim.planner.model import build_model
@@ -40,8 +42,6 @@ from iqlsim.planner.protocols import protocol_config
 from iqlsim.planner.train import RunSpec, kernel_tables, train_batch, train_run_with_q
 from iqlsim.planner.train_loop import train_one
 from iqlsim.worlds import load_world, resolve_world
-
-from iqlsim.cli import main as iqlsim_main
 
 WORLDS = ("two_walls", "mixed_obstacles")
 ROOT = Path(__file__).resolve().parents[1]

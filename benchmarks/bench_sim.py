@@ -22,6 +22,7 @@ import time
 
 import matplotlib.pyplot as plt
 import numpy as np
+
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.plan import plan
 from iqlsim.sim.config import SimConfig

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+
 from iqlsim.planner.config import ALGORITHMS, ConfigError
 from iqlsim.planner.field import potential_field, wave_activity
 from iqlsim.planner.model import N_HEADINGS, NO_HEADING, GridModel

@@ -38,6 +38,7 @@ weights are as good as the formula's argument allows.
 from __future__ import annotations
 
 import numpy as np
+
 from iqlsim.planner.kernel import (  # the compiled twin's constants, defined once
     _EXPONENT_BIAS,
     _MANTISSA_BITS,

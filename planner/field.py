@@ -6,6 +6,7 @@ Both are arrays indexed [y, x] over the world's cells.
 from __future__ import annotations
 
 import numpy as np
+
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.model import MOVE_LENGTH, GridModel, obstacle_distance_cells
 from iqlsim.worlds import World

@@ -6,6 +6,7 @@ from typing import Any
 
 import gymnasium as gym
 from gymnasium import spaces
+
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.model import N_HEADINGS, NO_HEADING, build_model
 from iqlsim.worlds import ACTION_NAMES, World, resolve_world

@@ -6,6 +6,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.model import TURN_CLASS, clearance_cells
 from iqlsim.worlds import MOVES, World

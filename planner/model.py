@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
 from iqlsim.planner.budget import Budget, map_budget
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.worlds import MOVES, N_ACTIONS, World

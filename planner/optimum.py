@@ -22,11 +22,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
+
 from iqlsim.planner.algorithms import get_algorithm
 from iqlsim.planner.metrics import path_actions
 from iqlsim.planner.model import N_HEADINGS, GridModel
 from iqlsim.planner.train import discounted_return, greedy_full_path
-from numba import njit
 
 #: Value iteration stops when no Q entry moves by more than this (the rewards are O(1..100)).
 VI_TOLERANCE = 1e-11

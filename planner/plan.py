@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from iqlsim.planner.algorithms import get_algorithm
 from iqlsim.planner.config import ALGORITHMS, REFERENCES, PlannerConfig
 from iqlsim.planner.metrics import path_metrics

@@ -12,9 +12,10 @@ from __future__ import annotations
 import heapq
 
 import numpy as np
+from numba import njit
+
 from iqlsim.planner.config import ConfigError
 from iqlsim.planner.model import MOVE_LENGTH, N_HEADINGS, NO_HEADING, TURN_CLASS, GridModel
-from numba import njit
 
 REFERENCE_ALGOS = ("shortest", "optimal")
 

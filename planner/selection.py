@@ -10,6 +10,7 @@ specified algorithm that both sides compute operation for operation.
 from __future__ import annotations
 
 import numpy as np
+
 from iqlsim.planner import fastexp
 from iqlsim.worlds import N_ACTIONS
 

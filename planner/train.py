@@ -34,6 +34,7 @@ from functools import lru_cache, partial
 from typing import NamedTuple
 
 import numpy as np
+
 from iqlsim.planner import kernel
 from iqlsim.planner.algorithms import get_algorithm, initial_q_table
 from iqlsim.planner.fastexp import temperature_scale

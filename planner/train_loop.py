@@ -14,6 +14,7 @@ algorithm (numpy's and libm's ``exp`` differ in the last bit), and the step size
 from __future__ import annotations
 
 import numpy as np
+
 from iqlsim.planner.algorithms import get_algorithm, initial_q_table
 from iqlsim.planner.model import N_HEADINGS
 from iqlsim.planner.selection import epsilon_at, n_uniforms, select_actions, temperature_at

@@ -35,6 +35,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from iqlsim.cli import main as iqlsim_main
+from iqlsim.io import write_text_atomic
 from iqlsim.planner.algorithms import get_algorithm, initial_q_table
 from iqlsim.planner.config import ALGORITHMS
 from iqlsim.planner.model import N_HEADINGS, GridModel, build_model
@@ -45,9 +48,6 @@ from iqlsim.planner.reference import reference_path
 from iqlsim.planner.train import RunSpec, train_run_with_q
 from iqlsim.worlds import World, load_world
 from iqlsim.worlds.lattice import step_distances
-
-from iqlsim.cli import main as iqlsim_main
-from iqlsim.io import write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPS = ROOT / "tests" / "fixtures" / "maps"

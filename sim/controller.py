@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.kinematics import clip, wheel_speeds_from_twist, wrap_angle
 

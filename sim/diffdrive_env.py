@@ -8,6 +8,7 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.controller import PDFollower, advance_waypoint, path_left_m, suffix_lengths_m
 from iqlsim.sim.stepper import Measurement, Stepper

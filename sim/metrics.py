@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from iqlsim.sim.kinematics import wrap_angle
 from iqlsim.sim.trace import Trace
 

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
 from iqlsim.sim.errors import SimError
 from iqlsim.worlds import World
 from iqlsim.worlds.frames import world_frame

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from iqlsim.sim.errors import SimError
 from iqlsim.worlds import World
 from iqlsim.worlds.frames import GRID, world_frame

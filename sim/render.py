@@ -22,6 +22,7 @@ matplotlib.use("Agg")  # headless: no display on this machine or in CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pybullet  # noqa: E402
+
 from iqlsim.sim.config import SimConfig  # noqa: E402
 from iqlsim.sim.errors import SimError  # noqa: E402
 from iqlsim.sim.quiet import silenced_c_output  # noqa: E402

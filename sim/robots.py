@@ -20,6 +20,7 @@ from importlib import resources
 from pathlib import Path
 
 import yaml
+
 from iqlsim.sim.config import SimConfig, number_problem
 from iqlsim.sim.errors import SimError
 

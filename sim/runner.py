@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
 from iqlsim.sim.errors import SimError

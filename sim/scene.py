@@ -24,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.footprint_index import FootprintIndex, point_rectangle_distances
 from iqlsim.worlds import World
-from pybullet_utils.bullet_client import BulletClient
 
 FLOOR_RGBA = (0.86, 0.86, 0.84, 1.0)
 OBSTACLE_RGBA = (0.55, 0.36, 0.24, 1.0)

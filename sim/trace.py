@@ -11,6 +11,7 @@ import io
 from dataclasses import dataclass, fields
 
 import numpy as np
+
 from iqlsim.worlds.frames import GRID, Frame
 
 #: The columns of ``trace.csv``, in order (docs/simulation.md defines each).

@@ -8,9 +8,9 @@ import subprocess
 import sys
 
 import cv2
-import iqlsim.planner.train
 import pytest
 
+import iqlsim.planner.train
 import iqlsim.progress
 from iqlsim import planner
 from iqlsim.cli import main

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 from helpers import grid_world
+
+from iqlsim.cli import main
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.fit import FIT, check_plan_fits, fit_cell_size_m, robot_world, scaled
@@ -14,8 +16,6 @@ from iqlsim.sim.robots import resolve_robot
 from iqlsim.worlds import resolve_world
 from iqlsim.worlds.cspace import bottleneck, clearance_cells, inflate
 from iqlsim.worlds.lattice import MOVES, legal_moves
-
-from iqlsim.cli import main
 
 
 def _square_distance(points: np.ndarray, obstacles: np.ndarray) -> np.ndarray:

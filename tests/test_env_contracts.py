@@ -8,9 +8,9 @@ import pickle
 import gymnasium
 import numpy as np
 import pytest
-from iqlsim.planner.config import PlannerConfig
 
 import iqlsim  # noqa: F401 - registers the envs
+from iqlsim.planner.config import PlannerConfig
 
 
 def test_grid_env_reset_takes_start_goal_and_world_and_refuses_the_rest():
@@ -80,10 +80,9 @@ def test_a_diffdrive_env_made_on_a_world_plans_its_own_path_around_the_walls():
 
 @pytest.mark.physics
 def test_a_diffdrive_env_takes_a_plan_json_or_a_plan_result(tmp_path):
+    from iqlsim.cli import main
     from iqlsim.planner.config import PlannerConfig as Config
     from iqlsim.planner.plan import plan
-
-    from iqlsim.cli import main
 
     assert main(["plan", "--world", "two_walls", "--algo", "optimal", "--out", str(tmp_path), "--quiet"]) == 0
     from_file = gymnasium.make("iqlsim/DiffDrive-v0", world="two_walls", plan=str(tmp_path / "plan.json"))

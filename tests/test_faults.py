@@ -6,10 +6,10 @@ import os
 import stat
 
 import pytest
-from iqlsim.worlds.world import load_world, safe_name
 
 from iqlsim.cli import main
 from iqlsim.io import NotARegularFile, write_bytes_atomic
+from iqlsim.worlds.world import load_world, safe_name
 
 GRID = "grid: |\n  S...\n  ...G\n"
 

@@ -8,10 +8,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from iqlsim.worlds import load_world
-from iqlsim.worlds.frames import GRID, MAP, Frame, world_frame
 
 from iqlsim.cli import main
+from iqlsim.worlds import load_world
+from iqlsim.worlds.frames import GRID, MAP, Frame, world_frame
 
 MAPS = Path(__file__).parent / "fixtures" / "maps" / "ros"
 START, GOAL = (-1.875, -0.375), (1.6, 1.4)  # metres in tb3_sandbox's map frame (origin -10, -10)

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from helpers import SMALL, TRAP
+
 from iqlsim.planner.budget import MIN_EPISODE_STEPS, map_budget, route_moves
 from iqlsim.planner.config import ConfigError, PlannerConfig
 from iqlsim.planner.model import build_model

@@ -4,6 +4,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+
+import iqlsim  # noqa: F401  (registers the env ids)
 from iqlsim.planner.budget import map_budget
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.grid_env import GridEnv
@@ -11,8 +13,6 @@ from iqlsim.planner.metrics import path_actions, path_metrics
 from iqlsim.planner.model import build_model
 from iqlsim.planner.reference import reference_path
 from iqlsim.worlds import resolve_world
-
-import iqlsim  # noqa: F401  (registers the env ids)
 
 STATES = ["cell", "cell_heading"]
 

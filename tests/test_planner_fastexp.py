@@ -5,8 +5,9 @@ import math
 
 import numpy as np
 import pytest
-from iqlsim.planner import fastexp, kernel
 from numba import njit
+
+from iqlsim.planner import fastexp, kernel
 
 
 @njit

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 from helpers import grid_world
+
 from iqlsim.planner.algorithms import get_algorithm, initial_q_table
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.field import potential_field, wave_activity

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import TRAP
+
 from iqlsim.planner import kernel, stream
 from iqlsim.planner.algorithms import get_algorithm, initial_q_table
 from iqlsim.planner.config import PlannerConfig

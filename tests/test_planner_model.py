@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 from helpers import grid_world
+
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.model import (
     N_HEADINGS,

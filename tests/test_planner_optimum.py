@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 from helpers import grid_world
+
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.model import N_HEADINGS, build_model
 from iqlsim.planner.optimum import learner_optimum, path_regret, reachable_states, value_iteration

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 from helpers import SMALL
+
 from iqlsim.planner.budget import map_budget
 from iqlsim.planner.config import ConfigError, PlannerConfig
 from iqlsim.planner.plan import plan

@@ -5,6 +5,7 @@ import heapq
 import numpy as np
 import pytest
 from helpers import SMALL, TRAP
+
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.model import MOVE_LENGTH, N_HEADINGS, NO_HEADING, TURN_CLASS, build_model
 from iqlsim.planner.optimum import value_iteration

@@ -4,6 +4,7 @@ import math
 
 import pytest
 from helpers import grid_world
+
 from iqlsim.planner.config import ConfigError, PlannerConfig
 from iqlsim.planner.metrics import path_actions, path_cost, path_metrics
 from iqlsim.planner.model import build_model

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from iqlsim.planner.selection import (
     U_EXPLOIT,
     U_EXPLORE,

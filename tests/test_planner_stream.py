@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from iqlsim.planner import kernel, stream
 
 

@@ -6,6 +6,8 @@ import dataclasses
 import numpy as np
 import pytest
 from helpers import SMALL, TRAP, grid_world
+
+from iqlsim import planner
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.model import build_model
 from iqlsim.planner.plan import PlanRequest, plan, plan_many
@@ -21,8 +23,6 @@ from iqlsim.planner.train import (
 from iqlsim.planner.train_loop import train_one_with_q
 from iqlsim.planner.updates import q_learning_target, sarsa_target, td_step
 from iqlsim.worlds import resolve_world
-
-from iqlsim import planner
 
 
 def test_q_learning_and_sarsa_targets_differ_as_the_definitions_say():

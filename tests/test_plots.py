@@ -91,6 +91,7 @@ def test_the_learning_curves_title_fits_a_one_world_figure():
 
 def test_the_field_colour_bar_says_what_it_shows():
     import numpy as np
+
     from iqlsim.worlds import resolve_world
     from iqlsim.worlds.render import render_world
 

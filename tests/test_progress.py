@@ -7,6 +7,9 @@ import io
 import numpy as np
 import pytest
 from helpers import SMALL, TRAP
+
+import iqlsim.progress as progress
+from iqlsim import planner
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.metrics import path_metrics
 from iqlsim.planner.model import build_model
@@ -19,9 +22,6 @@ from iqlsim.planner.train import (
     train_run_with_q,
 )
 from iqlsim.planner.train_loop import train_one_with_q
-
-import iqlsim.progress as progress
-from iqlsim import planner
 from iqlsim.progress import (
     BatchProgress,
     RunProgress,

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from iqlsim.cli import main
 from iqlsim.sim.path_file import export_path, read_path
 from iqlsim.sim.robots import resolve_robot
 from iqlsim.worlds import load_world, resolve_world
 from iqlsim.worlds.cspace import clearance_cells
 from iqlsim.worlds.frames import MAP, world_frame
 from iqlsim.worlds.lattice import legal_moves, step_distances
-
-from iqlsim.cli import main
 
 MAPS = Path(__file__).parent / "fixtures" / "maps" / "ros"
 SHARED_MAPS = ["tb3_sandbox", "map_circular", "depot", "TenByTen", "testmap"]

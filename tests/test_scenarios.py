@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from iqlsim.cli import main
 from iqlsim.worlds.movingai import (
     choose_scenarios,
     octile_distances,
@@ -19,8 +21,6 @@ from iqlsim.worlds.movingai import (
     to_world_cell,
 )
 from iqlsim.worlds.world import load_world
-
-from iqlsim.cli import main
 
 MOVINGAI = Path(__file__).parent / "fixtures" / "maps" / "movingai"
 ARENA = MOVINGAI / "arena.map"

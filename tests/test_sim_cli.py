@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 
 import pytest
-from iqlsim.sim.trace import TRACE_COLUMNS
 
 from iqlsim.cli import main
 from iqlsim.commands.simulate import OUTPUT_FILES
+from iqlsim.sim.trace import TRACE_COLUMNS
 
 pytestmark = pytest.mark.physics
 

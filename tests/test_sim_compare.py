@@ -7,7 +7,6 @@ import json
 import numpy as np
 import pytest
 from helpers import grid_world
-from iqlsim.sim.config import SimConfig
 
 from iqlsim.cli import main
 from iqlsim.physics import (
@@ -16,6 +15,7 @@ from iqlsim.physics import (
     physics_report_section,
     simulate_runs,
 )
+from iqlsim.sim.config import SimConfig
 from iqlsim.stats import bootstrap_difference
 
 WORLD = grid_world(

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.controller import PDFollower, advance_waypoint, path_left_m, suffix_lengths_m
 from iqlsim.sim.errors import SimError

@@ -6,11 +6,11 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from iqlsim.sim.config import SimConfig
-from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
 
 import iqlsim  # noqa: F401  (registers the env ids)
 from iqlsim.envs import DIFFDRIVE_ENV_ID
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
 
 pytestmark = pytest.mark.physics
 

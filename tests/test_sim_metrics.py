@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from iqlsim.sim.metrics import (
     clearance_stats,
     count_onsets,

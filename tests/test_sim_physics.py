@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from helpers import grid_world
+
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.runner import simulate
 from iqlsim.sim.stepper import Stepper

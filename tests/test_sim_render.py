@@ -7,13 +7,13 @@ import io
 import numpy as np
 import pytest
 from helpers import grid_world
+from PIL import Image
+
+from iqlsim.io import write_figure_atomic
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.render import DRIVEN_RGB, clearance_figure, driven_paths_image, snapshots, torque_figure
 from iqlsim.sim.runner import simulate
 from iqlsim.worlds.render import PATH_RGB
-from PIL import Image
-
-from iqlsim.io import write_figure_atomic
 
 pytestmark = pytest.mark.physics
 CONFIG = SimConfig(snapshot_px=320)
@@ -94,6 +94,7 @@ def test_driven_paths_image_draws_every_planner(run):
 
 def test_renderer_choice(monkeypatch):
     import pybullet
+
     from iqlsim.sim import render
     from iqlsim.sim.errors import SimError
     from iqlsim.sim.scene import connect

@@ -4,10 +4,10 @@ import json
 import textwrap
 
 import pytest
-from iqlsim.sim.config import SimConfig
-from iqlsim.sim.robots import ROBOT_FIELDS, RobotError, parse_robot, resolve_robot, robot_names
 
 from iqlsim.cli import main
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.robots import ROBOT_FIELDS, RobotError, parse_robot, resolve_robot, robot_names
 
 ROBOTS = ["burger", "waffle_pi", "jackal", "husky"]
 

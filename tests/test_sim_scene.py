@@ -8,6 +8,8 @@ import numpy as np
 import pybullet
 import pytest
 from helpers import grid_world
+
+from iqlsim import sim
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.footprint_index import FootprintIndex, point_rectangle_distances
 from iqlsim.sim.robot import Robot
@@ -15,8 +17,6 @@ from iqlsim.sim.runner import simulate
 from iqlsim.sim.scene import TILE_CELLS, build_scene, connect, merge_cells, tiles
 from iqlsim.sim.stepper import Stepper
 from iqlsim.worlds.generate import random_world
-
-from iqlsim import sim
 
 CONFIG = SimConfig()
 

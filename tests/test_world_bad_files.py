@@ -7,9 +7,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from iqlsim.worlds.world import WorldError, load_world
 
 from iqlsim.cli import main
+from iqlsim.worlds.world import WorldError, load_world
 
 BAD = Path(__file__).parent / "fixtures" / "bad_worlds"
 

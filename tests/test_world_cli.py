@@ -8,10 +8,10 @@ import sys
 import cv2
 import numpy as np
 import pytest
-from iqlsim.worlds.lattice import reachable
-from iqlsim.worlds.world import load_world, parse_world_checked
 
 from iqlsim.cli import main
+from iqlsim.worlds.lattice import reachable
+from iqlsim.worlds.world import load_world, parse_world_checked
 
 
 def test_new_empty_world(tmp_path, capsys):

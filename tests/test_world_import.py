@@ -8,14 +8,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+
+from iqlsim.cli import main
 from iqlsim.worlds.lattice import free_regions, reachable
 from iqlsim.worlds.movingai import import_movingai, octile_length, read_movingai_map, read_scenario
 from iqlsim.worlds.occupancy import choose_endpoints, resample_any
 from iqlsim.worlds.png import import_png
 from iqlsim.worlds.ros import import_ros, occupied_pixels, read_ros_map
 from iqlsim.worlds.world import MAX_SIDE_CELLS, WorldError, load_world_checked
-
-from iqlsim.cli import main
 
 MAPS = Path(__file__).parent / "fixtures" / "maps"
 ROS_MAPS = sorted((MAPS / "ros").glob("*.yaml"))

@@ -8,6 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+
 from iqlsim.worlds.lattice import N_ACTIONS, free_regions, legal_moves, move_target, reachable, step_distances
 
 GRIDS = arrays(bool, st.tuples(st.integers(1, 9), st.integers(1, 9)))

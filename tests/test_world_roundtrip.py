@@ -9,10 +9,10 @@ import cv2
 import numpy as np
 import pytest
 import yaml
-from iqlsim.worlds.generate import random_world
-from iqlsim.worlds.world import bundled_world_names, bundled_world_path, load_world, load_world_checked
 
 from iqlsim.cli import main
+from iqlsim.worlds.generate import random_world
+from iqlsim.worlds.world import bundled_world_names, bundled_world_path, load_world, load_world_checked
 
 MAPS = Path(__file__).parent / "fixtures" / "maps"
 BUNDLED = bundled_world_names()

@@ -7,12 +7,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+
+from iqlsim.cli import main
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.plan import PlanRequest, plan_many
 from iqlsim.planner.protocols import protocol_config
 from iqlsim.worlds import load_world
-
-from iqlsim.cli import main
 
 MAPS = Path(__file__).parent / "fixtures" / "maps"
 CELL_SIZE = {"tb3_sandbox": 0.1, "map_circular": 0.1, "depot": 0.15}

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from iqlsim.worlds.world import World
 
 GRID, MAP = "grid", "map"

@@ -10,6 +10,7 @@ seed alone.
 from __future__ import annotations
 
 import numpy as np
+
 from iqlsim.worlds.lattice import reachable
 from iqlsim.worlds.world import DEFAULT_CELL_SIZE_M, World
 

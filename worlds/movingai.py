@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from iqlsim.worlds.cspace import RobotSize
 from iqlsim.worlds.lattice import MOVES, N_ACTIONS, free_regions, legal_moves
 from iqlsim.worlds.occupancy import build_world

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from iqlsim.worlds.check import BOXED_IN_MAX_MOVES
 from iqlsim.worlds.cspace import RobotSize, bottleneck, clearance_cells, inflate
 from iqlsim.worlds.lattice import free_regions, legal_moves, reachable, step_distances

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
 from iqlsim.worlds.cspace import RobotSize
 from iqlsim.worlds.occupancy import build_world, check_size, crop_to_free, resample_any, robot_cell_size
 from iqlsim.worlds.world import DEFAULT_CELL_SIZE_M, World, WorldError, safe_name

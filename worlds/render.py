@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+
 from iqlsim.worlds.world import World
 
 # Colours are RGB; opencv draws into the same array, it does not care about channel order.

@@ -19,6 +19,7 @@ from typing import Any
 import cv2
 import numpy as np
 import yaml
+
 from iqlsim.worlds.cspace import RobotSize
 from iqlsim.worlds.occupancy import build_world, check_size, crop_to_free, resample_any, robot_cell_size
 from iqlsim.worlds.world import Problem, World, WorldError, safe_name

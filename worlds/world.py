@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+
 from iqlsim.worlds.lattice import reachable
 
 OBSTACLE, FREE, START, GOAL = "#", ".", "S", "G"
