@@ -8,6 +8,16 @@ GRID_ENV_ID = "iqlsim/Grid-v0"
 DIFFDRIVE_ENV_ID = "iqlsim/DiffDrive-v0"
 
 
+def make_grid(**kwargs):
+    """``Grid-v0``: a :class:`planner.grid_env.GridEnv`. Registered as this function rather than
+    the class so that ``gymnasium.make(..., render_mode="human")`` reaches the env, which refuses
+    it with a message naming what to use: given the class, gymnasium would see its render modes and
+    wrap it in ``HumanRendering`` instead, which needs pygame and fails only at the first reset."""
+    from iqlsim.planner.grid_env import GridEnv
+
+    return GridEnv(**kwargs)
+
+
 def make_diffdrive(world=None, waypoints_m=None, plan=None, config=None, robot=None, **kwargs):
     """``DiffDrive-v0``: a :class:`sim.diffdrive_env.DiffDriveEnv`. Given a world but no path
     (``waypoints_m`` or ``plan``), the exact shortest path for the robot, planned in its
@@ -33,7 +43,7 @@ def register_envs() -> None:
     if GRID_ENV_ID not in registered:
         gymnasium.register(
             id=GRID_ENV_ID,
-            entry_point="iqlsim.planner.grid_env:GridEnv",
+            entry_point="iqlsim.envs:make_grid",
             # None: the env truncates itself after the learners' episode budget on its world.
             max_episode_steps=None,
         )

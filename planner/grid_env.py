@@ -12,6 +12,12 @@ from iqlsim.planner.model import N_HEADINGS, NO_HEADING, build_model
 from iqlsim.worlds import ACTION_NAMES, World, resolve_world
 from iqlsim.worlds.render import render_world
 
+HUMAN_RENDER_REFUSAL = (
+    "Grid-v0 has no 'human' render mode (it opens no window, and pygame is not a dependency of "
+    "iqlsim): make it with render_mode='ansi' and print env.render(), or with render_mode='rgb_array' "
+    "and wrap it in gymnasium.wrappers.RecordVideo (needs moviepy: pip install 'iqlsim[video]')"
+)
+
 
 class GridEnv(gym.Env):
     """
@@ -50,7 +56,9 @@ class GridEnv(gym.Env):
 
     ## Arguments
     ``world`` (a :class:`worlds.World`, a world file path or a bundled name; default
-    ``two_walls``), ``config``, ``reward``, ``render_mode`` (``"rgb_array"`` or ``"ansi"``).
+    ``two_walls``), ``config``, ``reward``, ``render_mode`` (``"rgb_array"``, the map with the
+    cells visited so far, or ``"ansi"``, the map as text with the robot as ``R``). There is no
+    ``"human"`` mode: it is refused with a message naming what to use instead.
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
@@ -62,6 +70,8 @@ class GridEnv(gym.Env):
         reward: str = "iql",
         render_mode: str | None = None,
     ):
+        if render_mode == "human":
+            raise ValueError(HUMAN_RENDER_REFUSAL)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r}: choose one of {self.metadata['render_modes']}")
         if reward not in ("iql", "classic"):

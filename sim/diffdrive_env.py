@@ -30,6 +30,20 @@ OBSERVATION_FIELDS = (
 )
 OBS = {name: index for index, name in enumerate(OBSERVATION_FIELDS)}
 
+#: The speed entries of the observation are reported within this multiple of the robot's limits
+#: (``max_speed_mps``, ``max_omega_radps``, and ``max_speed_mps / wheel_radius_m`` for a wheel), as
+#: a sensor of that full-scale range reports them. The PD follower stays below 2x on every bundled
+#: robot (the Jackal's wheels reach 1.83x); only a collision's impulse or a policy's extreme torques
+#: go beyond (a wheel that loses grip spins up to pybullet's own cap of 100 rad/s, 15x the Burger's).
+SPEED_RANGE = 5.0
+
+HUMAN_RENDER_REFUSAL = (
+    "DiffDrive-v0 has no 'human' render mode (it opens no window, and pygame is not a dependency of "
+    "iqlsim): make it with render_mode='rgb_array' and wrap it in gymnasium.wrappers.RecordVideo "
+    "(needs moviepy: pip install 'iqlsim[video]'), or write an MP4 of a PD-driven run with "
+    "'iqlsim simulate --video'"
+)
+
 # Used when the env is made without a world, e.g. by ``gymnasium.make`` in a smoke test.
 DEFAULT_WORLD_TEXT = """\
 name: diffdrive_default
@@ -67,6 +81,31 @@ def plan_waypoints_m(plan, world: World) -> np.ndarray:
     return np.array([world.cell_centre_m(int(x), int(y)) for x, y in cells], dtype=float).reshape(-1, 2)
 
 
+def observation_space(config: SimConfig, extent_m: np.ndarray, plan_length_m: float) -> spaces.Box:
+    """The bounds of the class docstring's Observation Space, for a robot on a grid of
+    ``extent_m`` (width, height) metres driving a plan of ``plan_length_m``."""
+    width_m, height_m = (float(v) for v in extent_m)
+    speed = SPEED_RANGE * config.max_speed_mps
+    omega = SPEED_RANGE * config.max_omega_radps
+    wheel = SPEED_RANGE * config.max_speed_mps / config.wheel_radius_m
+    bounds = {
+        "x_m": (0.0, width_m),
+        "y_m": (0.0, height_m),
+        "yaw_rad": (-math.pi, math.pi),
+        "v_mps": (-speed, speed),
+        "omega_radps": (-omega, omega),
+        "wheel_left_radps": (-wheel, wheel),
+        "wheel_right_radps": (-wheel, wheel),
+        "target_x_m": (0.0, width_m),
+        "target_y_m": (0.0, height_m),
+        # Straight to the next waypoint (at most the diagonal away), then along the plan.
+        "path_left_m": (0.0, plan_length_m + math.hypot(width_m, height_m)),
+        "target_is_goal": (0.0, 1.0),
+    }
+    low, high = (np.array([bounds[name][side] for name in OBSERVATION_FIELDS]) for side in (0, 1))
+    return spaces.Box(low, high, dtype=np.float64)
+
+
 class DiffDriveEnv(gymnasium.Env):
     """A differential-drive robot in pybullet following a planned path through a grid world.
 
@@ -85,14 +124,24 @@ class DiffDriveEnv(gymnasium.Env):
     directly with neither, it drives the straight line from start to goal.
 
     ## Action Space
-    ``Box(-tau_max, tau_max, (2,), float64)``: the left and right wheel torques in N m, held for
-    the control step; values beyond the motor limit ``tau_max`` are saturated.
+    ``Box(-1, 1, (2,), float32)``: the left and right wheel torques as fractions of the robot's
+    motor limit ``config.motor_torque_limit_nm`` (``step`` multiplies by it), held for the control
+    step; values beyond -1 and 1 are saturated at the limit. :class:`PDPolicy` sends its torques
+    divided by the limit, so a run differs from one in N m only by the action's float32 rounding.
 
     ## Observation Space
     ``Box((11,), float64)``, see ``OBSERVATION_FIELDS``: pose (x, y in metres from the grid's
     bottom-left corner, yaw in radians), forward speed and yaw rate, the two wheel speeds (rad/s),
     the next waypoint (x, y), the path length still to drive through it to the plan's end (m),
-    and 1.0 if that waypoint is the last one, else 0.0.
+    and 1.0 if that waypoint is the last one, else 0.0. Every bound is finite: x and y within the
+    grid (the border walls keep the robot inside it), yaw in [-pi, pi], the speeds within
+    ``SPEED_RANGE`` (5) times the robot's limits, the waypoint within the grid (every waypoint
+    must lie on it), the path left between 0 and the plan's length plus the grid's diagonal.
+    Values are clipped to these bounds, which only a collision's impulse, a policy's extreme
+    torques or a robot pushed through a wall (``collision_policy="continue"``) ever reach. It
+    is float64 because :class:`PDPolicy` and so ``sim.runner.simulate`` read the pose from it:
+    float32 would round the physics check's input and trace (gymnasium's and Stable-Baselines3's
+    env checkers accept float64, and SB3's policies cast it to float32 themselves).
 
     ## Rewards
     ``progress_reward_per_m`` per metre of plan length driven, minus ``torque_cost`` times the
@@ -107,6 +156,10 @@ class DiffDriveEnv(gymnasium.Env):
     is registered without a step limit of its own). ``info["failure"]`` says why a run
     ended short of the goal (``collision``, ``stuck``, ``timeout``, ``plan_incomplete`` when the
     plan's last waypoint is not the world's goal) and is None otherwise.
+
+    ## Rendering
+    ``render_mode="rgb_array"``: a top-down image of the scene, the plan and the path driven so
+    far. There is no ``"human"`` mode: it is refused with a message naming what to use instead.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -146,10 +199,20 @@ class DiffDriveEnv(gymnasium.Env):
         self.waypoints_m = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
         if len(self.waypoints_m) < 2:
             raise ValueError("DiffDriveEnv needs at least two waypoints (start and goal)")
+        extent_m = np.array([self.world.width, self.world.height]) * self.world.cell_size_m
+        outside = ~np.all((self.waypoints_m >= 0.0) & (self.waypoints_m <= extent_m), axis=1)
+        if outside.any():
+            index = int(np.argmax(outside))
+            raise ValueError(
+                f"waypoint {index} at {tuple(self.waypoints_m[index].tolist())} m lies outside the world "
+                f"{self.world.name}, which spans (0, 0) to {tuple(extent_m.tolist())} m"
+            )
         goal_m = np.array(self.world.cell_centre_m(*self.world.goal))
         self.plan_reaches_goal = bool(np.allclose(self.waypoints_m[-1], goal_m, atol=1e-9))
         self._suffix_m = suffix_lengths_m(self.waypoints_m)
         self.time_limit_s = self.config.time_limit_for(float(self._suffix_m[0]))
+        if render_mode == "human":
+            raise ValueError(HUMAN_RENDER_REFUSAL)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
@@ -161,14 +224,8 @@ class DiffDriveEnv(gymnasium.Env):
         self.collision_penalty = collision_penalty
         self.goal_bonus = goal_bonus
 
-        limit = self.config.motor_torque_limit_nm
-        self.action_space = spaces.Box(-limit, limit, shape=(2,), dtype=np.float64)
-        low = np.full(len(OBSERVATION_FIELDS), -np.inf)
-        high = np.full(len(OBSERVATION_FIELDS), np.inf)
-        low[OBS["yaw_rad"]], high[OBS["yaw_rad"]] = -math.pi, math.pi
-        low[OBS["path_left_m"]] = 0.0
-        low[OBS["target_is_goal"]], high[OBS["target_is_goal"]] = 0.0, 1.0
-        self.observation_space = spaces.Box(low, high, dtype=np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = observation_space(self.config, extent_m, float(self._suffix_m[0]))
         self._stepper = Stepper(self.world, self.config)
         self._path_xy: list[tuple[float, float]] = []
 
@@ -211,8 +268,8 @@ class DiffDriveEnv(gymnasium.Env):
 
     def step(self, action):
         cfg = self.config
-        torques = np.asarray(action, dtype=float).reshape(2)
-        measurement = self._stepper.step(float(torques[0]), float(torques[1]))
+        torques = np.asarray(action, dtype=np.float64).reshape(2) * cfg.motor_torque_limit_nm
+        measurement = self._stepper.step(float(torques[0]), float(torques[1]))  # saturates them
         state = measurement.state
         self._index = advance_waypoint(
             self._index, state.x_m, state.y_m, self.waypoints_m, cfg.acceptance_radius_m
@@ -284,7 +341,7 @@ class DiffDriveEnv(gymnasium.Env):
         s = measurement.state
         target = self.waypoints_m[self._index]
         is_goal = 1.0 if self._index == len(self.waypoints_m) - 1 else 0.0
-        return np.array(
+        observation = np.array(
             [
                 s.x_m,
                 s.y_m,
@@ -300,6 +357,8 @@ class DiffDriveEnv(gymnasium.Env):
             ],
             dtype=np.float64,
         )
+        # A no-op within the bounds, so a PD-driven run reads the physics' own values.
+        return np.clip(observation, self.observation_space.low, self.observation_space.high, out=observation)
 
     def _info(self, measurement: Measurement, reached_goal: bool, failure: str | None) -> dict:
         return {
@@ -315,15 +374,23 @@ class DiffDriveEnv(gymnasium.Env):
 
 
 class PDPolicy:
-    """The PD waypoint follower of ``sim.controller`` as a policy: observation in, torques out."""
+    """The PD waypoint follower of ``sim.controller`` as a policy: observation in, action out
+    (its torques divided by the motor limit, float32, within [-1, 1] as the follower saturates
+    them at the limit)."""
 
     def __init__(self, config: SimConfig):
         self.follower = PDFollower(config)
+        self.torque_limit_nm = config.motor_torque_limit_nm
 
     def reset(self) -> None:
         self.follower.reset()
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
+        limit = self.torque_limit_nm
+        return (self.torques_nm(observation) / limit).astype(np.float32)
+
+    def torques_nm(self, observation: np.ndarray) -> np.ndarray:
+        """The follower's wheel torques in N m (float64): the action before scaling and rounding."""
         o = observation
         command = self.follower.command(
             x_m=float(o[OBS["x_m"]]),

@@ -1,9 +1,11 @@
-"""The gymnasium envs as RL users use them: copies, reset options, step limits."""
+"""The gymnasium envs as RL users use them: copies, reset options, step limits, render modes."""
 
 from __future__ import annotations
 
 import copy
 import pickle
+import subprocess
+import sys
 
 import gymnasium
 import numpy as np
@@ -98,8 +100,9 @@ def test_a_diffdrive_env_takes_a_plan_json_or_a_plan_result(tmp_path):
 
 
 def test_the_module_prefixed_id_works_in_fresh_subprocesses_as_vec_envs_start_them():
-    # Stable-Baselines3's SubprocVecEnv starts its workers with forkserver: they never import iqlsim
-    # unless the id says to ("iqlsim:iqlsim/Grid-v0"; docs/planner.md, "The gymnasium env").
+    # Stable-Baselines3's SubprocVecEnv starts its workers with forkserver: they import iqlsim only
+    # if the id says to ("iqlsim:iqlsim/Grid-v0") or the main script does, and pytest's main module
+    # is not this file (docs/planner.md, "In worker processes").
     import env_factories
 
     envs = gymnasium.vector.AsyncVectorEnv([env_factories.make_prefixed] * 2, context="forkserver")
@@ -111,3 +114,86 @@ def test_the_module_prefixed_id_works_in_fresh_subprocesses_as_vec_envs_start_th
         envs.close()
     with pytest.raises(Exception):  # noqa: B017 - the plain id is not registered in the worker, which dies
         gymnasium.vector.AsyncVectorEnv([env_factories.make_plain] * 2, context="forkserver")
+
+
+SCRIPT = """\
+import gymnasium
+import numpy as np
+{top}
+
+def make():
+    return gymnasium.make("iqlsim/Grid-v0")
+
+if __name__ == "__main__":
+    {guarded}
+    envs = gymnasium.vector.AsyncVectorEnv([make, make], context="{context}")
+    envs.reset(seed=0)
+    envs.step(np.array([2, 2]))
+    envs.close()
+    print("stepped")
+"""
+
+
+@pytest.mark.parametrize(
+    ("context", "imported_at_the_top"), [("forkserver", True), ("spawn", True), ("forkserver", False)]
+)
+def test_the_plain_id_works_in_fresh_workers_if_the_script_imports_iqlsim_at_its_top(
+    context, imported_at_the_top, tmp_path
+):
+    # forkserver (SubprocVecEnv's default) and spawn workers import the main script first, as
+    # __mp_main__, so its top-level imports run there; what sits under `if __name__ == "__main__":`
+    # does not (docs/planner.md, "In worker processes").
+    top, guarded = ("import iqlsim", "") if imported_at_the_top else ("", "import iqlsim")
+    script = tmp_path / "train.py"
+    script.write_text(SCRIPT.format(top=top, guarded=guarded, context=context))
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+    if imported_at_the_top:
+        assert done.returncode == 0 and done.stdout.strip() == "stepped", done.stderr
+    else:
+        assert done.returncode != 0 and "Namespace iqlsim not found" in done.stderr
+
+
+ENV_IDS = [
+    pytest.param("iqlsim/Grid-v0", id="Grid-v0"),
+    pytest.param("iqlsim/DiffDrive-v0", id="DiffDrive-v0", marks=pytest.mark.physics),
+]
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_every_render_mode_the_metadata_declares_renders_and_no_other_is_taken(env_id):
+    plain = gymnasium.make(env_id)
+    modes = plain.unwrapped.metadata["render_modes"]
+    plain.reset(seed=0)
+    assert plain.render() is None and isinstance(plain.unwrapped.metadata["render_fps"], int)
+    plain.close()
+    assert "human" not in modes
+    for mode in modes:
+        env = gymnasium.make(env_id, render_mode=mode)
+        try:
+            env.reset(seed=0)
+            env.step(env.action_space.sample())
+            frame = env.render()
+            if mode == "rgb_array":
+                assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+            else:
+                assert mode == "ansi" and isinstance(frame, str) and frame
+        finally:
+            env.close()
+    for mode in ("human", "rgb_array_list", "depth_array"):
+        with pytest.raises(ValueError, match="render mode|render_mode"):
+            gymnasium.make(env_id, render_mode=mode)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_record_video_without_moviepy_fails_at_the_wrap_naming_moviepy(env_id, monkeypatch, tmp_path):
+    # gymnasium's RecordVideo writes with moviepy, which iqlsim does not depend on: the wrap
+    # itself fails, before any episode runs (docs/planner.md, "The gymnasium env").
+    monkeypatch.setitem(sys.modules, "moviepy", None)  # import moviepy raises ImportError
+    env = gymnasium.make(env_id, render_mode="rgb_array")
+    try:
+        with pytest.raises(gymnasium.error.DependencyNotInstalled, match="(?i)moviepy is not installed"):
+            gymnasium.wrappers.RecordVideo(env, str(tmp_path / "videos"))
+    finally:
+        env.close()

@@ -1,5 +1,7 @@
 """The grid gymnasium env: env_checker, determinism, render modes, and its agreement with the model."""
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -19,9 +21,11 @@ STATES = ["cell", "cell_heading"]
 
 @pytest.mark.parametrize("state", STATES)
 @pytest.mark.parametrize("render_mode", [None, "rgb_array", "ansi"])
-def test_check_env(state, render_mode):
+def test_check_env_passes_without_a_warning(state, render_mode):
     env = gym.make("iqlsim/Grid-v0", config=PlannerConfig(state=state), render_mode=render_mode)
-    check_env(env.unwrapped, skip_render_check=render_mode is None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=render_mode is None)
 
 
 @pytest.mark.parametrize(("world", "max_steps"), [("two_walls", 0), ("two_walls", 37), ("corridors", 0)])
@@ -93,8 +97,19 @@ def test_bad_arguments_are_refused():
     with pytest.raises(ValueError, match="reward"):
         gym.make("iqlsim/Grid-v0", reward="dense")
     with pytest.raises(ValueError, match="render_mode"):
-        GridEnv(render_mode="human")
+        GridEnv(render_mode="rgb_array_list")
     with pytest.raises(ValueError, match="Discrete"):
         env = GridEnv()
         env.reset(seed=0)
         env.step(8)
+
+
+@pytest.mark.parametrize("make", [GridEnv, lambda **kwargs: gym.make("iqlsim/Grid-v0", **kwargs)])
+def test_human_rendering_is_refused_at_construction_naming_what_to_use(make):
+    # Through gymnasium.make too: given the class, gymnasium would wrap it in HumanRendering,
+    # which needs pygame (not a dependency) and fails only at the first reset.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match="no 'human' render mode") as refused:
+            make(render_mode="human")
+    assert "render_mode='ansi'" in str(refused.value) and "RecordVideo" in str(refused.value)

@@ -256,7 +256,7 @@ def test_the_diffdrive_env_takes_a_robot_by_name():
     env = gymnasium.make("iqlsim/DiffDrive-v0", robot="husky")
     try:
         assert env.unwrapped.config.robot == "husky" and env.unwrapped.config.motor_torque_limit_nm == 28.0
-        assert env.action_space.high[0] == 28.0
+        assert env.action_space.high[0] == 1.0  # a fraction of that limit
     finally:
         env.close()
     with pytest.raises(ValueError, match="either robot"):

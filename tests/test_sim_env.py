@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
+
 import gymnasium
 import numpy as np
 import pytest
@@ -11,23 +14,26 @@ import iqlsim  # noqa: F401  (registers the env ids)
 from iqlsim.envs import DIFFDRIVE_ENV_ID
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
+from iqlsim.sim.runner import simulate
 
 pytestmark = pytest.mark.physics
 
 
-def test_check_env_passes():
-    env = DiffDriveEnv()
+@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
+def test_check_env_passes_without_a_warning(render_mode):
+    # Made through the registered id, so check_env also exercises the registration's render modes.
+    env = gymnasium.make(DIFFDRIVE_ENV_ID, render_mode=render_mode).unwrapped
     try:
-        check_env(env, skip_render_check=True)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(env, skip_render_check=render_mode is None)
     finally:
         env.close()
 
 
-def test_check_env_passes_with_rgb_array_render():
-    # Made through the registered id, so check_env also exercises the registration's render modes.
+def test_rgb_array_render_is_a_picture():
     env = gymnasium.make(DIFFDRIVE_ENV_ID, render_mode="rgb_array").unwrapped
     try:
-        check_env(env)
         env.reset(seed=0)
         frame = env.render()
         assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
@@ -53,7 +59,9 @@ def rollout(steps: int, seed: int) -> list[np.ndarray]:
         observation, _ = env.reset(seed=seed)
         seen = [observation]
         for _ in range(steps):
-            observation, *_ = env.step(policy(observation))
+            action = policy(observation)
+            assert env.action_space.contains(action)
+            observation, *_ = env.step(action)
             seen.append(observation)
         return seen
     finally:
@@ -98,16 +106,127 @@ def test_pd_policy_reaches_the_goal_and_terminates():
         env.close()
 
 
-def test_actions_beyond_the_motor_limit_are_saturated():
-    config = SimConfig()
-    env = DiffDriveEnv(config=config)
+@pytest.mark.parametrize("robot", ["burger", "husky"])
+def test_actions_are_fractions_of_the_robots_motor_limit(robot):
+    env = gymnasium.make(DIFFDRIVE_ENV_ID, robot=robot)
+    limit = env.unwrapped.config.motor_torque_limit_nm
     try:
+        assert env.action_space == gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         env.reset(seed=0)
-        _, _, _, _, info = env.step(np.array([10.0, -10.0]))
-        assert info["torque_left_nm"] == config.motor_torque_limit_nm
-        assert info["torque_right_nm"] == -config.motor_torque_limit_nm
+        _, _, _, _, info = env.step(np.array([1.0, -0.25], dtype=np.float32))
+        assert (info["torque_left_nm"], info["torque_right_nm"]) == (limit, -0.25 * limit)
+        _, _, _, _, info = env.step(np.array([10.0, -10.0]))  # beyond the box: saturated
+        assert (info["torque_left_nm"], info["torque_right_nm"]) == (limit, -limit)
     finally:
         env.close()
+
+
+def _drive(env: DiffDriveEnv, policy: PDPolicy, to_action) -> tuple[np.ndarray, dict]:
+    policy.reset()
+    observation, info = env.reset(seed=0)
+    seen = [observation]
+    for _ in range(100_000):
+        observation, _, terminated, truncated, info = env.step(to_action(policy, observation))
+        seen.append(observation)
+        if terminated or truncated:
+            return np.array(seen), info
+    raise AssertionError("the env never ended the episode")
+
+
+def test_the_pd_policy_drives_as_in_newton_metres_but_for_the_float32_rounding_of_its_action():
+    # Fractions in float64 (outside the float32 box, but step takes them) drive the N m run of
+    # before up to float64 rounding. The float32 action moves the default robot by about one
+    # float32 step of its position (pybullet computes in float32) and its wheels by microradians
+    # a second; a chaotic run can amplify that (docs/simulation.md).
+    env = DiffDriveEnv()
+    limit = env.config.motor_torque_limit_nm
+    try:
+        as_float32, info32 = _drive(env, PDPolicy(env.config), lambda policy, o: policy(o))
+        as_float64, info64 = _drive(env, PDPolicy(env.config), lambda policy, o: policy.torques_nm(o) / limit)
+    finally:
+        env.close()
+    assert info32["reached_goal"] and info64["reached_goal"] and len(as_float32) == len(as_float64)
+    pose = [OBS["x_m"], OBS["y_m"], OBS["yaw_rad"]]
+    assert np.abs(as_float32[:, pose] - as_float64[:, pose]).max() < 1e-6
+    assert np.abs(as_float32 - as_float64).max() < 1e-5
+
+
+def test_the_runner_is_the_env_driven_by_the_pd_policy_bit_for_bit():
+    env = DiffDriveEnv()
+    try:
+        driven, info = _drive(env, PDPolicy(env.config), lambda policy, o: policy(o))
+    finally:
+        env.close()
+    run = simulate(env.world, env.waypoints_m, env.config)
+    trace = np.column_stack([run.trace.x, run.trace.y, run.trace.yaw, run.trace.v, run.trace.omega])
+    assert np.array_equal(
+        trace, driven[:, [OBS[name] for name in ("x_m", "y_m", "yaw_rad", "v_mps", "omega_radps")]]
+    )
+    assert run.result.reached_goal == info["reached_goal"]
+
+
+def _episode(env: DiffDriveEnv, act) -> tuple[list[np.ndarray], dict]:
+    rng = np.random.default_rng(0)
+    policy = PDPolicy(env.config)
+    observation, info = env.reset(seed=0)
+    seen = [observation]
+    for _ in range(100_000):
+        observation, _, terminated, truncated, info = env.step(act(rng, policy, observation))
+        seen.append(observation)
+        if terminated or truncated:
+            return seen, info
+    raise AssertionError("the env never ended the episode")
+
+
+def test_every_observation_bound_is_finite_and_physical():
+    env = gymnasium.make(DIFFDRIVE_ENV_ID, world="two_walls")
+    try:
+        space, world, config = env.observation_space, env.unwrapped.world, env.unwrapped.config
+        assert space.dtype == np.float64 and np.isfinite(space.low).all() and np.isfinite(space.high).all()
+        extent = (world.width * world.cell_size_m, world.height * world.cell_size_m)
+        assert (space.low[OBS["x_m"]], space.high[OBS["x_m"]]) == (0.0, extent[0])
+        assert (space.low[OBS["target_y_m"]], space.high[OBS["target_y_m"]]) == (0.0, extent[1])
+        assert space.high[OBS["v_mps"]] == pytest.approx(5 * config.max_speed_mps)
+        assert space.high[OBS["wheel_left_radps"]] == pytest.approx(
+            5 * config.max_speed_mps / config.wheel_radius_m
+        )
+    finally:
+        env.close()
+
+
+FULL_AHEAD = np.array([1.0, 1.0], dtype=np.float32)
+EPISODES = {
+    # name: (SimConfig changes, action of (rng, PD policy, observation), how it ends)
+    "pd_to_the_goal": ({}, lambda rng, pd, o: pd(o), None),
+    "pd_out_of_time": ({"time_limit_s": 2.0}, lambda rng, pd, o: pd(o), "timeout"),
+    "random_torques": ({}, lambda rng, pd, o: rng.uniform(-1, 1, 2).astype(np.float32), "stuck"),
+    "full_ahead_into_a_wall": ({}, lambda rng, pd, o: FULL_AHEAD, "collision"),
+    # Pushed on through the wall by the contact (the robot leaves the grid: positions are clipped).
+    "full_ahead_on_through_contact": (
+        {"collision_policy": "continue"},
+        lambda rng, pd, o: FULL_AHEAD,
+        "stuck",
+    ),
+    "spinning_on_the_spot": ({}, lambda rng, pd, o: np.array([1.0, -1.0], dtype=np.float32), "stuck"),
+}
+
+
+@pytest.mark.parametrize("name", list(EPISODES))
+def test_the_observation_stays_in_its_space_whatever_the_robot_does(name):
+    changes, act, failure = EPISODES[name]
+    env = DiffDriveEnv(config=dataclasses.replace(SimConfig(), **changes))
+    try:
+        seen, info = _episode(env, act)
+        assert info["failure"] == failure
+        outside = [i for i, observation in enumerate(seen) if not env.observation_space.contains(observation)]
+        assert outside == []
+    finally:
+        env.close()
+
+
+def test_waypoints_off_the_grid_are_refused():
+    with pytest.raises(ValueError, match=r"waypoint 1 at \(9\.0, 1\.0\) m lies outside the world"):
+        DiffDriveEnv(waypoints_m=[[0.75, 0.75], [9.0, 1.0]])
 
 
 def test_time_limit_grows_with_the_plan_and_the_env_enforces_it():
@@ -115,3 +234,11 @@ def test_time_limit_grows_with_the_plan_and_the_env_enforces_it():
     config = SimConfig()
     assert config.time_limit_for(22.0) == pytest.approx(60.0 + 3.0 * 22.0 / config.max_speed_mps)
     assert SimConfig(time_limit_s=5.0).time_limit_for(1000.0) == 5.0
+
+
+@pytest.mark.parametrize("make", [DiffDriveEnv, lambda **kwargs: gymnasium.make(DIFFDRIVE_ENV_ID, **kwargs)])
+def test_human_rendering_is_refused_at_construction_naming_what_to_use(make):
+    with pytest.raises(ValueError, match="no 'human' render mode") as refused:
+        make(render_mode="human")
+    assert "render_mode='rgb_array'" in str(refused.value) and "RecordVideo" in str(refused.value)
+    assert "iqlsim simulate --video" in str(refused.value)
