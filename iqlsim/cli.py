@@ -1,17 +1,28 @@
 """iqlsim: plan grid paths with the paper's IQL and its baselines, then check them in physics.
 
 User mistakes (a malformed world, a bad option, an unknown algorithm, an unreachable goal)
-end in one line on stderr naming the file, the place and the fix, with exit code 2.
+end in one line on stderr naming the file, the place and the fix, with exit code 2. Nothing
+else may add lines to it: opencv's own log lines are off (``OPENCV_LOG_LEVEL``, inherited by
+worker processes) and a Python warning is one line (numpy's floating-point RuntimeWarnings none:
+the options' ranges keep the numbers finite, and the outputs say what was measured). SIGTERM
+stops a command as Ctrl-C does (exit 130, its workers ended, nothing half-written).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
+import signal
 import sys
+import warnings
 
 from iqlsim.errors import user_errors
+
+EXIT_INTERRUPTED = 130
+"""Exit code after Ctrl-C or SIGTERM: the command stopped, its worker processes ended, and no
+output was half-written (each output set is written whole or not at all)."""
 
 #: Subcommand modules; each has ``register(subparsers)`` setting ``func`` on its parser.
 COMMAND_MODULES = (
@@ -60,7 +71,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM (``kill``, a job scheduler's stop, ``timeout``) stops the command as Ctrl-C does:
+    a KeyboardInterrupt, so every pool ends its workers (iqlsim.workers) on the way out."""
+
+    def interrupt(signum, frame):  # noqa: ARG001 - signal's signature
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread (main() called from a thread): leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _one_line_warnings(name: str):
+    """Show a Python warning as one line naming the command, never with a source line; numpy's
+    floating-point RuntimeWarnings (overflow, invalid value) not at all."""
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
+        print(f"{name}: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = show
+    warnings.filterwarnings("ignore", category=RuntimeWarning, module="numpy")
+    warnings.filterwarnings(
+        "ignore", message=r"(overflow|underflow|invalid value|divide by zero) encountered"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")  # before opencv's first log line, read lazily
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -70,8 +115,12 @@ def main(argv: list[str] | None = None) -> int:
     args.argv = argv
     action = getattr(args, "world_command", None) or getattr(args, "path_command", None)
     name = " ".join(filter(None, ["iqlsim", args.command, action]))
+    from iqlsim.workers import EXIT_WORKER_LOST, WorkerLost
+
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings(), _sigterm_as_interrupt():
+            _one_line_warnings(name)
+            return int(args.func(args) or 0)
     except user_errors() as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
@@ -85,9 +134,12 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    except WorkerLost as exc:  # not the user's mistake: exit 1, not 2
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return EXIT_WORKER_LOST
     except KeyboardInterrupt:
         print("iqlsim: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -16,5 +16,6 @@ def user_errors() -> tuple[type[Exception], ...]:
     from iqlsim.planner.config import ConfigError
     from iqlsim.sim.errors import SimError
     from iqlsim.worlds import WorldError
+    from iqlsim.worlds.inputs import InputError
 
-    return (UsageError, WorldError, ConfigError, SimError)
+    return (UsageError, WorldError, ConfigError, SimError, InputError)

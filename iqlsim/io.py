@@ -1,7 +1,9 @@
-"""Atomic output: every file is written to a temporary sibling and renamed into place."""
+"""Atomic output: every file is written to a temporary sibling and renamed into place, and a
+command's files as one set (:func:`write_files_atomic`)."""
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import io
 import json
@@ -68,18 +70,106 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that readers see the old file or the whole new one. Only a
     regular file (or nothing) is ever replaced."""
     path = Path(path)
-    refuse_special(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    write_files_atomic(path.parent, {path.name: data})
+
+
+def _write_failed(path: Path, exc: OSError) -> Exception:
+    """A file that could not be written, as one line naming it and the fix."""
+    from iqlsim.errors import UsageError
+
+    full = exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC), errno.EFBIG)
+    fix = "free some space on that disk, or choose another --out" if full else "choose another --out"
+    return UsageError(f"cannot write {path}: {exc.strerror or exc} ({fix})")
+
+
+def _temporary_copy(target: Path, data: bytes, mode: int) -> Path:
+    """``data`` in a new temporary sibling of ``target``, flushed to the disk."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view) :]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         # mkstemp makes the file private (0600); give it the mode an ordinary open() would.
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        os.chmod(tmp, mode)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return Path(tmp)
+
+
+def _backup(target: Path) -> Path | None:
+    """A hard link to the file at ``target`` (None if there is none, or links are not possible),
+    so that a set whose renaming fails half-way can be put back."""
+    if not os.path.lexists(target):
+        return None
+    backup = target.with_name(f".{target.name}.{os.getpid()}.{os.urandom(4).hex()}.old")
+    try:
+        os.link(target, backup, follow_symlinks=False)
+    except OSError:
+        return None
+    return backup
+
+
+def write_files_atomic(folder: str | Path, files: dict[str, bytes]) -> list[Path]:
+    """Write ``files`` ({name: bytes}) into ``folder`` as one set: readers see the old set or
+    the whole new one, never a mix (a new results.json beside an old report.md).
+
+    Each file is written to a temporary sibling and flushed to the disk; only when all of them
+    are there are they renamed into place, in the order given (a report last, so that it never
+    names a file not yet there). A failure before the renames (a full disk) removes the
+    temporary files and leaves the old set untouched; a rename that fails puts back the files
+    it had replaced. Only regular files (or nothing) are replaced (:func:`refuse_special`), and
+    a file that cannot be written is one line naming it.
+    """
+    folder = Path(folder)
+    targets = [folder / name for name in files]
+    for target in targets:  # all or nothing: refused before the first file is written
+        refuse_special(target)
+    for parent in dict.fromkeys(target.parent for target in targets):
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _write_failed(parent, exc) from None
+    mode = 0o666 & ~_umask()
+    temps: list[Path] = []
+    backups: dict[Path, Path] = {}
+    try:
+        for target, data in zip(targets, files.values()):
+            try:
+                temps.append(_temporary_copy(target, data, mode))
+            except OSError as exc:
+                raise _write_failed(target, exc) from None
+        for target in targets:
+            backup = _backup(target)
+            if backup is not None:
+                backups[target] = backup
+        replaced: list[Path] = []
+        for target, temp in zip(targets, temps):
+            try:
+                os.replace(temp, target)
+            except OSError as exc:
+                for done in reversed(replaced):
+                    with contextlib.suppress(OSError):  # (best effort: the error is the news)
+                        if done in backups:
+                            os.replace(backups.pop(done), done)
+                        else:
+                            done.unlink()
+                raise _write_failed(target, exc) from None
+            replaced.append(target)
+        with contextlib.suppress(OSError):  # the renames themselves reach the disk
+            dir_fd = os.open(folder, os.O_RDONLY)
+            try:
+                os.fsync(dir_fd)
+            finally:
+                os.close(dir_fd)
+        return targets
+    finally:
+        for leftover in [*temps, *backups.values()]:
+            leftover.unlink(missing_ok=True)
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
@@ -129,12 +219,47 @@ def write_png_atomic(path: str | Path, image_rgb) -> None:
     write_bytes_atomic(path, encode_png(image_rgb))
 
 
-def write_figure_atomic(path: str | Path, figure) -> None:
-    """Save a matplotlib figure (PNG, fixed metadata so reruns are identical) atomically, then
-    close it, so that figures made in a loop do not pile up in pyplot's memory."""
+SVG_HASH_SALT = "iqlsim"
+"""matplotlib names an SVG's clip paths and glyphs by hashes salted with a random value unless
+``svg.hashsalt`` fixes it: fixed, the same figure gives the same SVG bytes every time."""
+
+
+def figure_svg_path(path: str | Path) -> Path:
+    """The SVG written beside a figure's PNG: the same name, ``.svg``."""
+    return Path(path).with_suffix(".svg")
+
+
+def encode_figure(figure) -> tuple[bytes, bytes]:
+    """A matplotlib figure as (PNG, SVG) bytes, with fixed metadata (no date, no version) so
+    the same figure gives the same bytes; then closed, so that figures made in a loop do not
+    pile up in pyplot's memory. The SVG is the one to scale or edit; the PNG shows on GitHub."""
+    import matplotlib
     import matplotlib.pyplot as plt
 
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
-    plt.close(figure)
-    write_bytes_atomic(path, buffer.getvalue())
+    png, svg = io.BytesIO(), io.BytesIO()
+    try:
+        figure.savefig(png, format="png", dpi=110, metadata={"Software": None})
+        with matplotlib.rc_context({"svg.hashsalt": SVG_HASH_SALT}):
+            figure.savefig(svg, format="svg", metadata={"Date": None, "Creator": None})
+    finally:
+        plt.close(figure)
+    return png.getvalue(), svg.getvalue()
+
+
+def write_figure_atomic(path: str | Path, figure) -> None:
+    """Save a matplotlib figure as the PNG ``path`` and the SVG beside it
+    (:func:`figure_svg_path`), each atomically (:func:`encode_figure`)."""
+    write_encoded_figure_atomic(path, encode_figure(figure))
+
+
+def write_encoded_figure_atomic(path: str | Path, encoded: tuple[bytes, bytes]) -> None:
+    """Write :func:`encode_figure`'s (PNG, SVG) as ``path`` and the SVG beside it, both
+    refused before either is written if one would replace something not a regular file."""
+    path = Path(path)
+    write_files_atomic(path.parent, figure_files(path.name, encoded))
+
+
+def figure_files(name: str, encoded: tuple[bytes, bytes]) -> dict[str, bytes]:
+    """A figure's files for :func:`write_files_atomic`: {name: PNG, the SVG's name: SVG}."""
+    png, svg = encoded
+    return {name: png, figure_svg_path(name).name: svg}

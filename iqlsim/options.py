@@ -1,8 +1,10 @@
 """Command-line options generated from configuration dataclasses, so defaults live in one place.
 
 Each field of a config dataclass carries its one-line documentation in
-``field(metadata={"help": ...})``; :func:`add_options` turns every field into ``--field-name``
-and :func:`from_args` builds the dataclass back from the parsed namespace.
+``field(metadata={"help": ...})`` and, for a number, its range (``"bound"``, an
+:class:`iqlsim.bounds.Bound`); :func:`add_options` turns every field into ``--field-name``, its
+range checked as it is parsed (:class:`InRange`), and :func:`from_args` builds the dataclass
+back from the parsed namespace.
 """
 
 from __future__ import annotations
@@ -12,7 +14,25 @@ import dataclasses
 import typing
 from typing import Any, TypeVar
 
+from iqlsim.bounds import Bound, field_bound
+
 T = TypeVar("T")
+
+
+class InRange(argparse.Action):
+    """Store a number only if it lies in its ``bound`` (an :class:`iqlsim.bounds.Bound`), else
+    the usage error is the line the config's own validation gives: ``--physics-hz 0: must be
+    a whole number from 60 to 10,000 (why)``. ``add_argument(..., action=InRange, bound=B)``."""
+
+    def __init__(self, option_strings, dest, bound: Bound, **kwargs):
+        self.bound = bound
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        refusal = self.bound.message(option_string or self.dest, values)
+        if refusal is not None:
+            parser.error(refusal)
+        setattr(namespace, self.dest, values)
 
 
 def _flag(prefix: str, name: str) -> str:
@@ -32,14 +52,22 @@ def _bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
+MAX_SEED = 2**63 - 1
+"""The largest seed: every tool that reads results.json or a sweep's SQLite store back holds it
+exactly (numpy would take any size; a longer one is a typo)."""
+
+
 def seed(text: str) -> int:
-    """argparse type of a run's seed: a whole number >= 0 (numpy's generators need one)."""
+    """argparse type of a run's seed: a whole number from 0 to :data:`MAX_SEED` (numpy's
+    generators need one >= 0)."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"a seed must be >= 0, got {value}")
+    if value > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"a seed must be at most 2^63 - 1 = {MAX_SEED}, got {value}")
     return value
 
 
@@ -69,6 +97,8 @@ def add_options(
             continue
         convert, choices = _converter(hints[item.name])
         help_text = item.metadata.get("help", "")
+        bound = field_bound(item)
+        ranged = {} if bound is None else {"action": InRange, "bound": bound}
         group.add_argument(
             _flag(prefix, item.name),
             dest=_dest(prefix, item.name),
@@ -76,7 +106,10 @@ def add_options(
             choices=choices,
             default=None,
             metavar=None if choices else ("BOOL" if convert is _bool else _METAVARS[convert]),
-            help=f"{help_text} (default: {item.default})",
+            help=f"{help_text} (default: {item.default}"
+            + ("" if bound is None else f"; {bound.interval()}")
+            + ")",
+            **ranged,
         )
 
 

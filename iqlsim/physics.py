@@ -12,23 +12,26 @@ results written before there were robots):
   steps and the last, for the all-paths figure.
 
 A run whose plan has fewer than two waypoints has nothing to drive: its physics dict says
-``reached_goal: false, failure: "no_path"`` with every figure null.
+``reached_goal: false, failure: "no_path"`` with every figure null. A run whose worker process
+kept dying (:mod:`iqlsim.workers`: killed twice running alone, out of memory or a crash) says
+``failure: "worker_lost"`` with every figure null; the report leaves it out of its tables and
+names it.
 """
 
 from __future__ import annotations
 
 import math
-from concurrent.futures import ProcessPoolExecutor
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
-from iqlsim.report import ALGO_LABELS
+from iqlsim.planner.config import REFERENCES
+from iqlsim.report import ALGO_LABELS, TABLE_ORDER
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.result import METRIC_KEYS
 from iqlsim.stats import VERDICTS, claim_verdict, mean_sd
+from iqlsim.workers import map_in_workers
 from iqlsim.worlds import World
 from iqlsim.worlds.frames import world_frame
 
@@ -48,6 +51,21 @@ PHYSICS_COLUMNS = (
     ("collisions", "collisions", False),
     ("completion time (s)", "time_s", False),
 )
+
+#: Decimals of each kind of figure in the physics tables, means and sds alike, whatever the robot
+#: (as the sweep report prints them): newton metres to 0.1 mN m, a burger's 0.01 N m included;
+#: joules, metres and the share of the motor limit to three; seconds to two (a control step is 1/30 s).
+PHYSICS_DECIMALS = {
+    "torque_rms_nm": 4,
+    "torque_peak_nm": 4,
+    "torque_limit_used": 3,
+    "time_at_torque_limit_s": 2,
+    "energy_j": 3,
+    "min_clearance_m": 3,
+    "mean_clearance_m": 3,
+    "time_near_obstacle_s": 2,
+    "time_s": 2,
+}
 
 #: The paper's physical claims, IQL against CQL: (label, physics key, per-wheel?, IQL should be).
 CLAIMS = (
@@ -76,10 +94,26 @@ def for_robot(runs: list[dict], robot: str) -> list[dict]:
     return [{**run, "physics": physics_by_robot(run).get(robot)} for run in runs]
 
 
-def _no_path() -> dict:
+def _no_path(failure: str = "no_path") -> dict:
     physics = {key: None for key in METRIC_KEYS}
-    physics.update(reached_goal=False, failure="no_path", driven_path_m=[])
+    physics.update(reached_goal=False, failure=failure, driven_path_m=[])
     return physics
+
+
+LOST = "worker_lost"
+"""The ``failure`` of a run whose physics was lost with its worker process (nothing measured)."""
+
+
+def lost_runs(runs: list[dict]) -> list[dict]:
+    """The runs (one robot's, :func:`for_robot`) whose physics was lost with its worker."""
+    return [run for run in runs if (run.get("physics") or {}).get("failure") == LOST]
+
+
+def describe_runs(runs: list[dict]) -> str:
+    """``cql seed 3 on two_walls (cell), ...``: the runs, for a line of the report or stderr."""
+    return ", ".join(
+        f"{run['algo']} seed {run.get('seed')} on {run['world']} ({run.get('state', 'cell')})" for run in runs
+    )
 
 
 def _centres(world: World, run: dict) -> np.ndarray | None:
@@ -151,13 +185,11 @@ def simulate_runs(
                 results.append(_simulate_one(task))
                 bar.update()
             return results
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:  # no idle workers
-            futures = [pool.submit(_simulate_one, task) for task in tasks]
-            results = []
-            for future in futures:
-                results.append(future.result())
-                bar.update()
-            return results
+        # iqlsim.workers: the workers end with the command, and a run whose worker died is
+        # driven again alone; one that kills its worker every time is recorded as lost.
+        return map_in_workers(
+            _simulate_one, tasks, jobs, on_result=lambda *_: bar.update(), on_lost=lambda _: _no_path(LOST)
+        )
     finally:
         bar.close()
 
@@ -183,6 +215,8 @@ def _groups(runs: list[dict]) -> dict[tuple[str, str], dict[str, list[dict]]]:
     for run in runs:
         if run.get("physics") is None or not run.get("converged", True):
             continue  # an unconverged run's plan is not a learned result (as in Table 1)
+        if run["physics"].get("failure") == LOST:
+            continue  # nothing was measured (the section names it)
         key = (run["world"], run.get("state", "cell"))
         groups.setdefault(key, {}).setdefault(run["algo"], []).append(run)
     return groups
@@ -337,6 +371,13 @@ def physics_report_section(
         "docs/simulation.md), the plans made in its configuration space. Mean ± SD over the converged runs whose "
         "robot reached the goal; *reached* and *collisions (all runs)* count every converged run."
     )
+    lost = lost_runs(runs)
+    if lost:
+        lines += [
+            "",
+            f"Left out: the physics of {len(lost)} run(s) was lost, its worker process killed (out of memory or a "
+            f"crash) each time it was driven: {describe_runs(lost)}.",
+        ]
     groups = _groups(runs)
     if not groups:
         return "\n".join(lines + ["", "No simulated runs.", ""])
@@ -359,7 +400,8 @@ def physics_report_section(
                 ]
                 if values:
                     mean, sd = mean_sd(values)
-                    cells.append(f"{_format(mean)} ± {_format(sd)}" if len(values) > 1 else _format(mean))
+                    d = PHYSICS_DECIMALS[key]
+                    cells.append(f"{mean:.{d}f} ± {sd:.{d}f}" if len(values) > 1 else f"{mean:.{d}f}")
                 else:
                     cells.append("–")
             collisions = sum(int(run["physics"].get("collisions") or 0) for run in algo_runs)
@@ -371,7 +413,7 @@ def physics_report_section(
             for _, key, per_wheel in PHYSICS_COLUMNS:
                 if key != "collisions":
                     value = metric_value(physics, key, per_wheel)
-                    cells.append("–" if value is None else _format(value))
+                    cells.append("–" if value is None else f"{value:.{PHYSICS_DECIMALS[key]}f}")
             cells.append(str(int(physics.get("collisions") or 0)))
             lines.append("| " + " | ".join(cells) + " |")
         lines += ["", f"The paper's physical claims on {world}:", ""]
@@ -406,7 +448,9 @@ def median_run_snapshot(
 
     ``runs`` are that planner's runs on that world, each with ``waypoints`` and ``physics``.
     The median run (:func:`median_run`) is simulated again, which reproduces its trace exactly
-    (the physics is deterministic), and drawn with its plan and driven path.
+    (the physics is deterministic), and drawn with its plan and driven path. The caption says
+    where, which run (an exact reference has no seed: there is one, whatever the seed) and what
+    it measured, in the report's words and units.
     """
     from iqlsim.sim.render import snapshots
     from iqlsim.sim.runner import simulate
@@ -414,28 +458,86 @@ def median_run_snapshot(
     chosen = median_run(runs, key)
     waypoints = _centres(world, chosen)
     run = simulate(world, waypoints, config)
-    image = snapshots(world, config, waypoints, run.trace)["top"]
-    physics = run.result.to_dict()
-    caption = (
-        f"{ALGO_LABELS.get(chosen['algo'], chosen['algo'])} seed {chosen.get('seed')}: median {key} of {len(runs)} runs; "
-        f"torque RMS {physics['torque_rms_nm']['total']:.4f} N m, min clearance {physics['min_clearance_m']:.3f} m"
+    caption = median_caption(world.name, config.robot, chosen, len(runs), run.result.to_dict(), key)
+    return snapshots(world, config, waypoints, run.trace, caption)["top"]
+
+
+def median_caption(world: str, robot: str, chosen: dict, n_runs: int, physics: dict, key: str) -> list[str]:
+    """The caption of :func:`median_run_snapshot`: where and which run (an exact reference is
+    one deterministic run: no seed, no median), then what it measured, in the report's words
+    and units (:data:`PHYSICS_COLUMNS`), and how it ended."""
+    from iqlsim.sim.render import outcome_text
+
+    label = ALGO_LABELS.get(chosen["algo"], chosen["algo"])
+    if chosen["algo"] in REFERENCES:
+        which = f"{label}, the exact reference (deterministic: one run)"
+    else:
+        which = f"{label}, seed {chosen.get('seed')}: the median of {n_runs} runs by {_label(key)}"
+    return [
+        f"{world} ({chosen.get('state', 'cell')} states), robot {robot}: {which}",
+        f"{_quantity('torque_rms_nm', physics)}, {_quantity('min_clearance_m', physics)}; {outcome_text(physics)}",
+    ]
+
+
+def _label(key: str) -> str:
+    """The report's label of a physics key, unit included: ``torque RMS (N m)``."""
+    return next(label for label, column, _ in PHYSICS_COLUMNS if column == key)
+
+
+def _quantity(key: str, physics: dict) -> str:
+    """One measured figure in words with its unit: ``torque RMS 0.0065 N m``."""
+    per_wheel = next(wheel for _, column, wheel in PHYSICS_COLUMNS if column == key)
+    name, _, unit = _label(key).partition(" (")
+    value = metric_value(physics, key, per_wheel)
+    return f"{name} {value:.{PHYSICS_DECIMALS[key]}f} {unit.rstrip(')')}".rstrip()
+
+
+def picture_tag(robot: str, several_robots: bool, protocol: str, several_protocols: bool) -> str:
+    """What tells the pictures of robots and of protocols apart in their file names, when a
+    compare has several: ``burger_settled_`` and so on (empty with one of each)."""
+    return (f"{robot}_" if several_robots else "") + (
+        f"{protocol.replace('@', '_w')}_" if several_protocols else ""
     )
-    band = np.full((30, image.shape[1], 3), 255, dtype=np.uint8)
-    cv2.putText(band, caption, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (20, 20, 20), 1, cv2.LINE_AA)
-    return np.concatenate([band, image], axis=0)
 
 
-def driven_paths_figure(world: World, runs_with_traces: list[dict]) -> np.ndarray:
-    """All planners' driven paths on ``world`` (RGB): one colour per planner, a legend below.
+def driven_paths_title(world: str, state: str, robot: str, protocol: str | None = None) -> str:
+    """The driven-paths figure's title, also its alt text in the report."""
+    return f"Driven paths on {world} ({state} states), robot {robot}" + (
+        f", protocol {protocol}" if protocol else ""
+    )
+
+
+def snapshot_alt(algo: str, robot: str, world: str, state: str) -> str:
+    """A snapshot's alt text in the report: whose run, driven by which robot, where."""
+    label = ALGO_LABELS.get(algo, algo)
+    which = f"{label} (exact reference)" if algo in REFERENCES else f"{label}, median run"
+    return f"{which}, robot {robot}, {world} ({state} states)"
+
+
+def driven_paths_figure(world: World, runs_with_traces: list[dict], title: str = ""):
+    """All planners' driven paths on ``world`` (matplotlib figure): a panel per planner, in
+    metres over the world (:func:`iqlsim.sim.render.driven_paths_figure`).
 
     Each run needs ``algo`` and ``physics["driven_path_m"]`` (as :func:`simulate_runs` gives).
     """
-    from iqlsim.sim.render import driven_paths_image
+    from iqlsim.sim.render import driven_paths_figure as draw
 
     paths: dict[str, list[np.ndarray]] = {}
+    converged: dict[str, int] = {}
+    notes: dict[str, str] = {}
     for run in runs_with_traces:
         path = (run.get("physics") or {}).get("driven_path_m") or []
         if len(path) >= 2:
             label = ALGO_LABELS.get(run["algo"], run["algo"])
             paths.setdefault(label, []).append(np.asarray(path, dtype=float))
-    return driven_paths_image(world, paths)
+            converged[label] = converged.get(label, 0) + bool(run.get("converged", True))
+            exact = run["algo"] in REFERENCES
+            notes[label] = "exact reference" if exact else f"{converged[label]} converged"
+    order = [ALGO_LABELS.get(a, a) for a in (*TABLE_ORDER, *REFERENCES)]  # the report's order
+    paths = dict(
+        sorted(
+            paths.items(),
+            key=lambda item: order.index(item[0]) if item[0] in order else len(TABLE_ORDER) - 0.5,
+        )
+    )
+    return draw(world, paths, title or f"Driven paths on {world.name}", notes)

@@ -71,17 +71,30 @@ def _cell(values: Sequence[float], digits: int = 1, exact: bool = False) -> str:
 
 
 COLUMNS = (
-    # (header, key, digits, paper key)
-    ("episodes", "episodes", 1, "episodes"),
-    ("90° turns", "turns_90", 2, "turns_90"),
-    ("45° turns", "turns_45", 2, "turns_45"),
-    ("length (cells)", "length_cells", 2, "length_cells"),
-    ("135°+180° turns", "turns_wide", 2, None),
-    ("min clearance", "min_clearance_cells", 2, None),
-    ("mean clearance", "mean_clearance_cells", 2, None),
-    ("IQL cost", "cost", 2, None),
-    ("over shortest", "gap:length_over_shortest_cells", 2, None),
-    ("over optimal", "gap:cost_over_optimal", 2, None),
+    # (header, key, digits): one kind of figure, one number of decimals (counts of episodes to
+    # one, everything measured along a path to two)
+    ("episodes", "episodes", 1),
+    ("90° turns", "turns_90", 2),
+    ("45° turns", "turns_45", 2),
+    ("135°+180° turns", "turns_wide", 2),
+    ("length (cells)", "length_cells", 2),
+    ("min clearance (cells)", "min_clearance_cells", 2),
+    ("mean clearance (cells)", "mean_clearance_cells", 2),
+    ("IQL cost", "cost", 2),
+    ("over shortest (cells)", "gap:length_over_shortest_cells", 2),
+    ("over optimal (IQL cost)", "gap:cost_over_optimal", 2),
+)
+
+PAPER_COLUMNS = (
+    # (header, the paper's key): the four figures its Table 1 gives, as it gives them
+    ("episodes", "episodes"),
+    ("90° turns", "turns_90"),
+    ("45° turns", "turns_45"),
+    ("length (cells)", "length_cells"),
+)
+PAPER_TABLE_NOTE = (
+    "The paper's Table 1 for this experiment, as it prints it (means; no spread given), on its own map, which "
+    "is not published (ours is redrawn from its text): compare the direction of differences, not the values."
 )
 
 
@@ -113,14 +126,9 @@ def table_1(
     runs: Sequence[dict[str, Any]], world: str, state: str, algos: Sequence[str], protocol: str | None = None
 ) -> str:
     """Table 1 for one world and state model (and protocol; every run when None): planners as
-    rows, mean ± sd over runs."""
+    rows, mean ± sd over runs. The paper's own figures are :func:`paper_table_1`'s, apart."""
     runs = list(_with_wide_turns(_of_protocol(runs, protocol)))
-    paper = PAPER_TABLE_1.get(world)
-    headers = ["planner", "converged"]
-    for header, _, _, paper_key in COLUMNS:
-        headers.append(header)
-        if paper and paper_key:
-            headers.append("paper")
+    headers = ["planner", "converged", *(header for header, _, _ in COLUMNS)]
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     order = [a for a in TABLE_ORDER if a in algos] + [a for a in algos if a not in TABLE_ORDER]
     for algo in [*order, *REFERENCES]:
@@ -131,12 +139,26 @@ def table_1(
         converged = sum(r["converged"] for r in subset)
         label = ALGO_LABELS.get(algo, algo) + (" (exact)" if exact else "")
         row = [label, "exact" if exact else f"{converged}/{len(subset)}"]
-        for _, key, digits, paper_key in COLUMNS:
+        for _, key, digits in COLUMNS:
             row.append("—" if exact and key == "episodes" else _cell(_values(subset, key), digits, exact))
-            if paper and paper_key:
-                figure = paper.get(algo, {}).get(paper_key)
-                row.append("" if figure is None else f"{figure:.1f}")
         lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def paper_table_1(world: str, algos: Sequence[str]) -> str | None:
+    """The paper's Table 1 for ``world`` (None if it is not one of the paper's), a row per
+    planner of ``algos`` that it reports, its figures to its own one decimal."""
+    paper = PAPER_TABLE_1.get(world)
+    order = [a for a in TABLE_ORDER if a in algos and a in (paper or {})]
+    if not order:
+        return None
+    headers = ["planner", *(header for header, _ in PAPER_COLUMNS)]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    for algo in order:
+        figures = [paper[algo].get(key) for _, key in PAPER_COLUMNS]
+        cells = ["" if figure is None else f"{figure:.1f}" for figure in figures]
+        # "IQL (paper)": a row never to be read as one of ours (nor counted as one of Table 1's)
+        lines.append("| " + " | ".join([f"{ALGO_LABELS.get(algo, algo)} (paper)", *cells]) + " |")
     return "\n".join(lines)
 
 
@@ -349,7 +371,12 @@ def claim_block(
 def _test_cell(test: ClaimTest, digits: int) -> str:
     if test.difference is None:
         return f"untestable (n = {test.n_iql} vs {test.n_baseline})"
-    return f"**{test.verdict}** {test.difference.format(digits)}, p_H {test.p_holm:.3g}"
+    return f"**{test.verdict}** {test.difference.format(digits)}, p_H {p_value(test.p_holm)}"
+
+
+def p_value(p: float) -> str:
+    """A p-value to three decimals, and below what three decimals show as "< 0.001"."""
+    return "< 0.001" if p < 0.0005 else f"{p:.3f}"
 
 
 def _conjunction_label(label: str, block: ClaimBlock) -> str:
@@ -601,7 +628,7 @@ def optimum_table(runs: Sequence[dict[str, Any]]) -> str:
             f"{row['reached_goal']}/{n}",
             f"{row['within_1pct']}/{n} ({row['within_1pct_fraction']:.0%})",
             f"{row['optimal']}/{n} ({row['optimal_fraction']:.0%})",
-            optional(row["mean_regret"], ".4g"),
+            optional(row["mean_regret"], ".3f"),
             optional(row["mean_relative_regret"], ".2%"),
             row["note"],
         ]
@@ -785,12 +812,9 @@ def report(
                 if description:
                     out += [f"_{description}_", ""]
                 out += [table_1(runs, world, state, algos, protocol), ""]
-                if world in PAPER_TABLE_1:
-                    out += [
-                        "_paper_: the paper's Table 1 on its own map of this experiment (not published; ours is "
-                        "redrawn from its text), so compare the direction of differences rather than the values.",
-                        "",
-                    ]
+                paper = paper_table_1(world, algos)
+                if paper is not None:
+                    out += [PAPER_TABLE_NOTE, "", paper, ""]
                 block = blocks.get((protocol, world, state)) or claim_block(
                     runs, protocol, world, state, algos
                 )

@@ -1,15 +1,19 @@
 """Every hyper-parameter of the four learners, in one typed and documented configuration.
 
 The paper gives none of these values; ``docs/planner.md`` explains each default. Every field is
-also a command-line option (``--field-name``), generated from this dataclass.
+also a command-line option (``--field-name``), generated from this dataclass, and every number
+declares its range here once (``iqlsim.bounds.Bound``), which the option, the sweep file and
+:meth:`PlannerConfig.validate` all check.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
+
+from iqlsim.bounds import Bound, field_bound
+from iqlsim.worlds.world import MAX_SIDE_CELLS
 
 ALGORITHMS = ("cql", "sarsa", "nnql", "iql")
 REFERENCES = ("shortest", "optimal")
@@ -21,14 +25,31 @@ STATE_MODELS = ("cell", "cell_heading")
 MAX_COUNT = 10_000_000
 #: The least Boltzmann temperature: log2(e) / tau (planner.fastexp) stays finite above it.
 MIN_TEMPERATURE = 1e-300
+#: The largest reward, cost or potential scale: the Q values reach it / (1 - gamma), and float64
+#: keeps the differences between them (what the greedy path follows) only so far; the paper's
+#: are below 100. Beyond it, a cost of 1e308 overflowed to infinity and made the goal look unreachable.
+MAX_REWARD = 1e6
+
+_PROBABILITY = Bound(0.0, 1.0, "a probability")
+_FACTOR = Bound(0.0, 1.0, "a factor per episode", low_open=True)
+_TEMPERATURE = Bound(
+    MIN_TEMPERATURE,
+    MAX_REWARD,
+    "below it Eq. 4's 1 / tau overflows; above it every move is equally likely",
+)
+_COST = Bound(0.0, MAX_REWARD, "a cost or a scale, at most a million: the Q values reach it / (1 - gamma)")
+_REWARD = Bound(-MAX_REWARD, MAX_REWARD, "at most a million either way: the Q values reach it / (1 - gamma)")
+_AUTO_COUNT = Bound(0, MAX_COUNT, "0 derives it from the map; 10 M is far past any run", whole=True)
+_PER_UNIT = Bound(0.0, MAX_COUNT, "a budget per move or cell, at most the largest count", low_open=True)
 
 
 class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names the option and the fix."""
 
 
-def _f(default: Any, help_text: str) -> Any:
-    return field(default=default, metadata={"help": help_text})
+def _f(default: Any, help_text: str, bound: Bound | None = None) -> Any:
+    metadata = {"help": help_text} if bound is None else {"help": help_text, "bound": bound}
+    return field(default=default, metadata=metadata)
 
 
 @dataclass(frozen=True)
@@ -43,42 +64,62 @@ class PlannerConfig:
     state: Literal["cell", "cell_heading"] = _f(
         "cell", "learner state: the grid cell (the paper's) or the cell plus the previous move"
     )
-    alpha: float = _f(0.5, "learning rate of the Bellman update (Eq. 1)")
-    alpha_decay: float = _f(
-        0.0, "step size of the n-th update of a pair is alpha / n^alpha_decay (0: constant alpha, Eq. 1)"
+    alpha: float = _f(
+        0.5,
+        "learning rate of the Bellman update (Eq. 1)",
+        Bound(0.0, 1.0, "a step size: 1 replaces the old value", low_open=True),
     )
-    gamma: float = _f(0.95, "discount factor (Eq. 1, Eq. 3)")
-    epsilon: float = _f(1.0, "exploration probability of the first episode (Alg. 3)")
+    alpha_decay: float = _f(
+        0.0,
+        "step size of the n-th update of a pair is alpha / n^alpha_decay (0: constant alpha, Eq. 1)",
+        Bound(0.0, 1.0, "1 averages the targets; 0.5-1 meets Robbins-Monro"),
+    )
+    gamma: float = _f(
+        0.95,
+        "discount factor (Eq. 1, Eq. 3)",
+        Bound(
+            0.0, 1.0, "the exact optimum (value iteration) needs discounting", low_open=True, high_open=True
+        ),
+    )
+    epsilon: float = _f(1.0, "exploration probability of the first episode (Alg. 3)", _PROBABILITY)
     epsilon_schedule: Literal["harmonic", "factorial", "constant", "exponential"] = _f(
         "constant",
         "epsilon in episode i: harmonic eps/i, factorial (Alg. 3's 'eps = eps/i' applied cumulatively), "
         "constant, exponential eps * epsilon_decay^(i-1)",
     )
     epsilon_decay: float = _f(
-        0.995, "exponential schedule: epsilon is multiplied by this after every episode"
+        0.995, "exponential schedule: epsilon is multiplied by this after every episode", _FACTOR
     )
-    epsilon_min: float = _f(0.0, "exploration floor: epsilon never falls below this (0: exploration may die)")
-    temperature: float = _f(2.0, "Boltzmann temperature tau of the first episode (Eq. 4)")
-    temperature_decay: float = _f(0.9, "tau is multiplied by this after every episode (annealing)")
-    temperature_min: float = _f(0.05, "tau never falls below this")
+    epsilon_min: float = _f(
+        0.0, "exploration floor: epsilon never falls below this (0: exploration may die)", _PROBABILITY
+    )
+    temperature: float = _f(2.0, "Boltzmann temperature tau of the first episode (Eq. 4)", _TEMPERATURE)
+    temperature_decay: float = _f(0.9, "tau is multiplied by this after every episode (annealing)", _FACTOR)
+    temperature_min: float = _f(0.05, "tau never falls below this", _TEMPERATURE)
     heuristic_tries: int = _f(
-        3, "Alg. 2: heuristic (Alg. 1) tries before falling back to a uniform legal move"
+        3,
+        "Alg. 2: heuristic (Alg. 1) tries before falling back to a uniform legal move",
+        Bound(1, 100, "Alg. 2 uses 3; each try is a random draw per step", whole=True),
     )
-    goal_reward: float = _f(100.0, "reward for the move that reaches the goal")
-    collision_reward: float = _f(-10.0, "reward for a move into an obstacle, off the grid or across a corner")
-    step_cost: float = _f(1.0, "cost per cell travelled (a diagonal move costs sqrt(2) times this)")
-    turn_cost_45: float = _f(0.5, "Alg. 4 (IQL only): extra cost of a 45-degree turn")
-    turn_cost_90: float = _f(2.0, "Alg. 4 (IQL only): extra cost of a 90-degree turn")
-    turn_cost_135: float = _f(4.0, "Alg. 4 (IQL only): extra cost of a 135-degree turn")
-    turn_cost_180: float = _f(8.0, "Alg. 4 (IQL only): extra cost of a 180-degree turn")
+    goal_reward: float = _f(100.0, "reward for the move that reaches the goal", _REWARD)
+    collision_reward: float = _f(
+        -10.0, "reward for a move into an obstacle, off the grid or across a corner", _REWARD
+    )
+    step_cost: float = _f(1.0, "cost per cell travelled (a diagonal move costs sqrt(2) times this)", _COST)
+    turn_cost_45: float = _f(0.5, "Alg. 4 (IQL only): extra cost of a 45-degree turn", _COST)
+    turn_cost_90: float = _f(2.0, "Alg. 4 (IQL only): extra cost of a 90-degree turn", _COST)
+    turn_cost_135: float = _f(4.0, "Alg. 4 (IQL only): extra cost of a 135-degree turn", _COST)
+    turn_cost_180: float = _f(8.0, "Alg. 4 (IQL only): extra cost of a 180-degree turn", _COST)
     near_obstacle_cost: float = _f(
-        1.0, "Alg. 4 (IQL only): extra cost of moving into a cell near an obstacle"
+        1.0, "Alg. 4 (IQL only): extra cost of moving into a cell near an obstacle", _COST
     )
     near_obstacle_cells: float = _f(
-        2.0, "Alg. 4: a cell is near an obstacle when its clearance is below this"
+        2.0,
+        "Alg. 4: a cell is near an obstacle when its clearance is below this",
+        Bound(0.0, MAX_SIDE_CELLS, "a world is at most 256 cells a side"),
     )
-    field_attraction: float = _f(20.0, "Eq. 2: scale of the attractive potential k/(d_goal + 1)")
-    field_repulsion: float = _f(2.0, "Eq. 2: scale of the repulsive potential -k/d_obstacle")
+    field_attraction: float = _f(20.0, "Eq. 2: scale of the attractive potential k/(d_goal + 1)", _COST)
+    field_repulsion: float = _f(2.0, "Eq. 2: scale of the repulsive potential -k/d_obstacle", _COST)
     field_repels_border: bool = _f(True, "Eq. 2: the cells just outside the grid repel like obstacles")
     nn_prior: Literal["reward", "free"] = _f(
         "reward",
@@ -86,30 +127,41 @@ class PlannerConfig:
         "shortest route (goal_reward * gamma^(moves-1)); free = nn_scale * nn_decay^(length)",
     )
     nn_decay: float = _f(
-        0.9, "NNQL (nn_prior free): activity kept per cell of wave travel in the wave-expansion network"
+        0.9,
+        "NNQL (nn_prior free): activity kept per cell of wave travel in the wave-expansion network",
+        Bound(0.0, 1.0, "a share kept per cell", low_open=True, high_open=True),
     )
-    nn_scale: float = _f(20.0, "NNQL (nn_prior free): Q0(s,a) = r(s,a) + gamma * nn_scale * x(s')")
+    nn_scale: float = _f(20.0, "NNQL (nn_prior free): Q0(s,a) = r(s,a) + gamma * nn_scale * x(s')", _COST)
     exploring_starts: float = _f(
         0.0,
         "probability that an episode starts at a uniformly drawn free cell instead of the start (exploring "
         "starts; 0: every episode starts at the start, as in the paper)",
+        _PROBABILITY,
     )
     max_episodes: int = _f(
         0,
         "a run that has not converged after this many episodes stops, unconverged (0: from the map, "
         "episodes_per_move per move of the start-goal route, planner/budget.py)",
+        _AUTO_COUNT,
     )
     episodes_per_move: float = _f(
-        200.0, "max_episodes 0: episodes allowed per move of the route from start to goal (at least 25 moves)"
+        200.0,
+        "max_episodes 0: episodes allowed per move of the route from start to goal (at least 25 moves)",
+        _PER_UNIT,
     )
     max_steps: int = _f(
         0,
         "an episode is cut (truncated, not terminal) after this many moves (0: from the map, "
         "steps_per_free_cell per free cell, at least 1000)",
+        _AUTO_COUNT,
     )
-    steps_per_free_cell: float = _f(8.0, "max_steps 0: moves an episode may take per free cell of the map")
+    steps_per_free_cell: float = _f(
+        8.0, "max_steps 0: moves an episode may take per free cell of the map", _PER_UNIT
+    )
     convergence_window: int = _f(
-        30, "K: converged once the greedy path reaches the goal unchanged K episodes running"
+        30,
+        "K: converged once the greedy path reaches the goal unchanged K episodes running",
+        Bound(1, MAX_COUNT, "episodes, at most the largest count", whole=True),
     )
     stop_rule: Literal["path", "path_values", "return"] = _f(
         "path_values",
@@ -118,80 +170,23 @@ class PlannerConfig:
         "return (an evaluation rollout) stayed within value_tolerance",
     )
     value_tolerance: float = _f(
-        0.05, "stop rules path_values and return: the largest change allowed within the window (reward units)"
+        0.05,
+        "stop rules path_values and return: the largest change allowed within the window (reward units)",
+        Bound(0.0, MAX_REWARD, "in reward units, at most the largest reward", low_open=True),
     )
 
     def validate(self) -> PlannerConfig:
-        """Raise :class:`ConfigError` for values no learner can use; returns self."""
-
-        def bad(name: str, why: str) -> ConfigError:
-            value = getattr(self, name)
-            return ConfigError(f"--{name.replace('_', '-')} {value!r}: {why}")
-
+        """Raise :class:`ConfigError` for values no learner can use (a number outside its
+        field's range, or an unknown protocol); returns self."""
         from iqlsim.planner.protocols import parse_protocol  # protocols builds on this module
 
         parse_protocol(self.protocol)
-
-        if not (0.0 < self.alpha <= 1.0) or not math.isfinite(self.alpha):
-            raise bad("alpha", "must be in (0, 1]")
-        if not (0.0 < self.gamma < 1.0):
-            raise bad("gamma", "must be in (0, 1): the exact optimum (value iteration) needs discounting")
-        if not (0.0 <= self.epsilon <= 1.0):
-            raise bad("epsilon", "must be in [0, 1]")
-        if not (0.0 <= self.alpha_decay <= 1.0):
-            raise bad("alpha_decay", "must be in [0, 1] (1 averages the targets; 0.5-1 meets Robbins-Monro)")
-        if not (0.0 <= self.exploring_starts <= 1.0):
-            raise bad("exploring_starts", "must be a probability in [0, 1]")
-        if not (0.0 < self.epsilon_decay <= 1.0):
-            raise bad("epsilon_decay", "must be in (0, 1]")
-        if not (0.0 <= self.epsilon_min <= 1.0):
-            raise bad("epsilon_min", "must be in [0, 1]")
-        if not (self.value_tolerance > 0.0 and math.isfinite(self.value_tolerance)):
-            raise bad("value_tolerance", "must be a positive number")
-        for name in ("temperature", "temperature_min"):
-            if not (MIN_TEMPERATURE <= getattr(self, name) and math.isfinite(getattr(self, name))):
-                raise bad(
-                    name,
-                    f"must be a number of at least {MIN_TEMPERATURE:g} (below it Eq. 4's 1 / tau overflows)",
-                )
-        if not (0.0 < self.temperature_decay <= 1.0):
-            raise bad("temperature_decay", "must be in (0, 1]")
-        if not (0.0 < self.nn_decay < 1.0):
-            raise bad("nn_decay", "must be in (0, 1)")
-        for name in ("heuristic_tries", "convergence_window"):
-            if getattr(self, name) < 1:
-                raise bad(name, "must be a whole number of at least 1")
-        for name in ("max_episodes", "max_steps"):
-            if getattr(self, name) < 0:
-                raise bad(name, "must be a whole number >= 0 (0 derives it from the map)")
-        for name in ("episodes_per_move", "steps_per_free_cell"):
-            if not (0.0 < getattr(self, name) <= MAX_COUNT):
-                raise bad(name, f"must be a number in (0, {MAX_COUNT:,}]")
-        for name in ("max_episodes", "max_steps", "convergence_window"):
-            if getattr(self, name) > MAX_COUNT:
-                raise bad(name, f"must be at most {MAX_COUNT:,}")
-        if self.heuristic_tries > 100:
-            raise bad(
-                "heuristic_tries", "must be at most 100 (Alg. 2 uses 3; each try is a random draw per step)"
-            )
-        for name in (
-            "step_cost",
-            "turn_cost_45",
-            "turn_cost_90",
-            "turn_cost_135",
-            "turn_cost_180",
-            "near_obstacle_cost",
-            "near_obstacle_cells",
-            "field_attraction",
-            "field_repulsion",
-            "nn_scale",
-        ):
-            value = getattr(self, name)
-            if not (value >= 0.0 and math.isfinite(value)):
-                raise bad(name, "must be a finite number >= 0 (it is a cost or a scale)")
-        for name in ("goal_reward", "collision_reward"):
-            if not math.isfinite(getattr(self, name)):
-                raise bad(name, "must be a finite number")
+        for item in dataclasses.fields(self):
+            bound = field_bound(item)
+            if bound is not None:
+                refusal = bound.message("--" + item.name.replace("_", "-"), getattr(self, item.name))
+                if refusal:
+                    raise ConfigError(refusal)
         return self
 
     @property

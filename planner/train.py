@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from functools import lru_cache, partial
 from typing import NamedTuple
@@ -41,6 +40,7 @@ from iqlsim.planner.fastexp import temperature_scale
 from iqlsim.planner.model import N_HEADINGS, NO_HEADING, GridModel
 from iqlsim.planner.selection import epsilon_at, n_uniforms, temperature_at
 from iqlsim.planner.stream import jumps, stream_start
+from iqlsim.workers import WorkerLost, map_in_workers
 
 #: The plain loop draws each run's uniforms from its generator in blocks of this many steps
 #: (one stream, however it is cut; the kernel reads it number by number, planner.stream).
@@ -477,14 +477,23 @@ def _train_in_workers(
     # Compile (or load from numba's cache) here first, so that forked workers inherit the
     # kernel and spawned ones find it cached instead of each compiling their own.
     kernel.warm_up()
+    # A pool of iqlsim.workers: its workers end with the command (Ctrl-C, SIGTERM, kill -9), and
+    # a share whose worker died (the OOM killer) is trained again, alone, in a pool of its own.
     n_shares = min(len(specs), 4 * jobs)  # several per worker, to even out slow and fast runs
     shares = [list(range(first, len(specs), n_shares)) for first in range(n_shares)]
     results: list[TrainResult | None] = [None] * len(specs)
-    with ProcessPoolExecutor(max_workers=min(jobs, len(specs))) as pool:  # no idle workers
-        futures = {pool.submit(_train_share, [specs[i] for i in share]): share for share in shares}
-        for future in as_completed(futures):
-            for index, result in zip(futures[future], future.result()):
-                results[index] = result
-                if on_run_done is not None:
-                    on_run_done(index, result)
+
+    def share_done(number: int, trained: list[TrainResult]) -> None:
+        for index, result in zip(shares[number], trained):
+            results[index] = result
+            if on_run_done is not None:
+                on_run_done(index, result)
+
+    share_specs = [[specs[i] for i in share] for share in shares]
+    try:
+        map_in_workers(_train_share, share_specs, jobs, on_result=share_done)  # no idle workers
+    except WorkerLost as lost:
+        runs = ", ".join(f"{specs[i].algo} seed {specs[i].seed}" for i in shares[lost.index])
+        done = sum(result is not None for result in results)
+        raise WorkerLost(lost.index, lost.deaths, done, len(specs), f"training {runs}") from None
     return results  # type: ignore[return-value]

@@ -25,6 +25,7 @@ import yaml
 from iqlsim.sim.errors import SimError
 from iqlsim.worlds import World
 from iqlsim.worlds.frames import world_frame
+from iqlsim.worlds.inputs import InputError, decode_text, load_yaml_documents, read_bytes, shown
 
 FORMATS = ("nav_path", "csv")
 SNAP_M = 1e-6
@@ -97,7 +98,7 @@ class DrivenPath:
 
 def _number(value, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SimError(f"{where} must be a finite number, got {str(value)[:40]!r}")
+        raise SimError(f"{where} must be a finite number, got {shown(value, 40)}")
     return float(value)
 
 
@@ -140,12 +141,11 @@ def _is_float(text: str) -> bool:
 
 def _read_nav_path(text: str, source: str) -> tuple[list[tuple[float, float]], str | None]:
     try:
-        documents = [d for d in yaml.safe_load_all(text) if d is not None]
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
+        documents = [d for d in load_yaml_documents(text, source, "nav_path") if d is not None]
+    except InputError as exc:
         raise SimError(
-            f"{where}: not valid YAML ({getattr(exc, 'problem', None) or 'parse error'}); give a nav_msgs/Path as 'ros2 topic echo' prints it"
+            f"{exc.where}: {exc.message} ({exc.fix}; a path file is a nav_msgs/Path as 'ros2 topic echo' "
+            "prints it)"
         ) from None
     if len(documents) != 1:
         raise SimError(
@@ -187,21 +187,10 @@ def read_path(path: str | Path, world: World) -> DrivenPath:
     ``world``: in its frame, at least two points, every point on the grid."""
     source = str(path)
     try:
-        if Path(path).is_file() and Path(path).stat().st_size > MAX_BYTES:
-            raise SimError(
-                f"{source}: the path file is larger than {MAX_BYTES >> 20} MB (give a path, not a log)"
-            )
-        raw = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise SimError(f"{source}: no such path file (check the path)") from None
-    except IsADirectoryError:
-        raise SimError(f"{source}: is a folder, not a path file") from None
-    except OSError as exc:
-        raise SimError(f"{source}: cannot read the path file: {exc.strerror}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise SimError(f"{source}: the path file is not UTF-8 text (give a CSV or a nav_path YAML)") from None
+        raw = read_bytes(path, "path", MAX_BYTES, too_big="give a path, not a log")
+        text = decode_text(raw, source)
+    except InputError as exc:
+        raise SimError(str(exc)) from None
     is_yaml = "poses" in text[:4096] or text.lstrip().startswith(("header", "---"))
     fmt = "nav_path" if is_yaml else "csv"
     points, frame_id = (_read_nav_path if is_yaml else _read_csv)(text, source)

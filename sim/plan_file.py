@@ -7,7 +7,6 @@ plan ends the command in one line and writes nothing.
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,7 @@ import numpy as np
 from iqlsim.sim.errors import SimError
 from iqlsim.worlds import World
 from iqlsim.worlds.frames import GRID, world_frame
+from iqlsim.worlds.inputs import InputError, load_json, read_bytes, shown
 
 _REQUIRED = {
     "world": str,
@@ -27,6 +27,8 @@ _REQUIRED = {
     "waypoints": list,
     "waypoints_m": list,
 }
+MAX_PLAN_BYTES = 64 * 1024 * 1024
+"""A plan of the largest world (65 536 cells on its path) is a few MiB; a larger file is refused unread."""
 CENTRE_TOLERANCE_M = 1e-6
 """How far a ``waypoints_m`` entry may sit from its cell's centre (JSON rounding, not drift)."""
 
@@ -75,13 +77,11 @@ def plan_from_dict(data: object, world: World, source: str, sha256: str | None =
         value = data[key]
         wrong = not isinstance(value, kind) or (kind is int and isinstance(value, bool))
         if wrong:
-            raise SimError(
-                f"{source}: '{key}' must be {_type_name(kind)}, got {json.dumps(value)[:40]} ({again})"
-            )
+            raise SimError(f"{source}: '{key}' must be {_type_name(kind)}, got {shown(value, 40)} ({again})")
     if data["world"] != world.name:
         raise SimError(
-            f"{source}: the plan was made for world '{data['world']}', not '{world.name}' "
-            f"(pass --world {data['world']}, or plan again on '{world.name}')"
+            f"{source}: the plan was made for world '{data['world'][:64]}', not '{world.name}' "
+            f"(pass --world {data['world'][:64]}, or plan again on '{world.name}')"
         )
     frame = world_frame(world)
     recorded = data.get("frame", {"frame_id": GRID, "grid_origin": [0.0, 0.0, 0.0]})  # (older plans: grid)
@@ -96,7 +96,7 @@ def plan_from_dict(data: object, world: World, source: str, sha256: str | None =
         <= CENTRE_TOLERANCE_M
     ):
         raise SimError(
-            f"{source}: the plan's coordinates are in frame {json.dumps(recorded)[:120]}, but world "
+            f"{source}: the plan's coordinates are in frame {shown(recorded, 120)}, but world "
             f"'{world.name}' is in frame '{frame.frame_id}' with its grid's corner at "
             f"{[frame.x_m, frame.y_m, frame.yaw_rad]} (plan again on this world)"
         )
@@ -119,7 +119,7 @@ def plan_from_dict(data: object, world: World, source: str, sha256: str | None =
             and all(isinstance(v, int) and not isinstance(v, bool) for v in cell)
         ):
             raise SimError(
-                f"{source}: waypoint {index} must be [x, y] integers, got {json.dumps(cell)[:40]} ({again})"
+                f"{source}: waypoint {index} must be [x, y] integers, got {shown(cell, 40)} ({again})"
             )
         x, y = cell
         if not (0 <= x < world.width and 0 <= y < world.height):
@@ -141,7 +141,7 @@ def plan_from_dict(data: object, world: World, source: str, sha256: str | None =
             )
         ):
             raise SimError(
-                f"{source}: waypoints_m[{index}] must be [x, y] numbers in metres, got {json.dumps(centre)[:40]} ({again})"
+                f"{source}: waypoints_m[{index}] must be [x, y] numbers in metres, got {shown(centre, 40)} ({again})"
             )
         expected = tuple(frame.points_out([world.cell_centre_m(x, y)])[0])
         if max(abs(centre[0] - expected[0]), abs(centre[1] - expected[1])) > CENTRE_TOLERANCE_M:
@@ -180,26 +180,12 @@ def plan_from_dict(data: object, world: World, source: str, sha256: str | None =
 def read_plan(path: str | Path, world: World) -> Plan:
     """Read ``path`` (a ``plan.json``) and check it against ``world``."""
     source = str(path)
+    fix = "give the plan.json that 'iqlsim plan' wrote"
     try:
-        raw = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise SimError(
-            f"{source}: no such plan file (write one with 'iqlsim plan --out DIR', or check the path)"
-        ) from None
-    except IsADirectoryError:
-        raise SimError(f"{source}: is a folder, not a plan file (give DIR/plan.json)") from None
-    except OSError as exc:
-        raise SimError(
-            f"{source}: cannot read the plan file: {exc.strerror} (check the path and permissions)"
-        ) from None
-    try:
-        data = json.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise SimError(
-            f"{source}: the plan file is not UTF-8 text (give the plan.json that 'iqlsim plan' wrote)"
-        ) from None
-    except json.JSONDecodeError as exc:
-        raise SimError(
-            f"{source}:{exc.lineno}:{exc.colno}: not valid JSON: {exc.msg} (give the plan.json that 'iqlsim plan' wrote)"
-        ) from None
+        raw = read_bytes(
+            path, "plan", MAX_PLAN_BYTES, missing="write one with 'iqlsim plan --out DIR', or check the path"
+        )
+        data = load_json(raw, source, "plan", fix)
+    except InputError as exc:
+        raise SimError(str(exc)) from None
     return plan_from_dict(data, world, source, sha256=hashlib.sha256(raw).hexdigest())

@@ -3,7 +3,9 @@
 Rendering never touches the run's physics: it rebuilds the scene in a client of its own and
 places the robot kinematically at poses from the trace, so a run with snapshots or video gives
 the same trace as one without. Snapshots use pybullet's CPU TinyRenderer (no display, no GPU).
-Paths are drawn over the renders with opencv at the pixels the camera matrices project them to.
+Paths, markers and the robot's heading are drawn over the renders with opencv at the pixels the
+camera matrices project them to; a key below each snapshot says what the marks are (and, from
+above, how long a metre is), and a caption above may say whose run it is and how it ended.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import math
 import os
 import pkgutil
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,10 +33,23 @@ from iqlsim.sim.robot import Robot  # noqa: E402
 from iqlsim.sim.scene import build_scene, connect  # noqa: E402
 from iqlsim.sim.trace import Trace  # noqa: E402
 from iqlsim.worlds import World  # noqa: E402
-from iqlsim.worlds.render import GOAL_RGB, PATH_RGB, START_RGB, cell_centre_px, render_world  # noqa: E402
+from iqlsim.worlds.render import FREE_RGB, GOAL_RGB, OBSTACLE_RGB, PATH_RGB, START_RGB  # noqa: E402
 
-DRIVEN_RGB = (220, 40, 40)
+DRIVEN_RGB = (240, 130, 20)
+"""Orange against the plan's blue: the two paths stay apart where they part, also for readers
+who do not tell red from green."""
 GRID_RGB = (170, 170, 165)
+ARROW_RGB = (255, 255, 255)
+ARROW_EDGE_RGB = (15, 15, 15)
+"""The heading arrow: white with a black edge, seen on the dark chassis and the light floor alike."""
+KEY_RGB = (255, 255, 255)
+INK_RGB = (20, 20, 20)
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+PLANNED_PX, DRIVEN_PX = 4, 2
+"""Line widths per 320 pixels of picture: the plan broad, the driven path narrower on top of it, so
+both show where they coincide."""
+GOAL_RING_FOOTPRINTS = 1.5
+"""The goal is a ring this many footprint radii wide, so a robot standing on it leaves it in view."""
 TOP_CAMERA_HEIGHT_M = 60.0
 """The top view looks from far up through a narrow lens: near-orthographic, so obstacle tops
 and bases line up, without TinyRenderer's trouble with true orthographic matrices (blank)."""
@@ -108,22 +124,112 @@ def top_camera(client, world: World, width_px: int) -> Camera:
     )
 
 
-def perspective_camera(client, config: SimConfig, pose: tuple[float, float, float], width_px: int) -> Camera:
-    """Looking down at the robot from behind one shoulder (``camera_*`` settings)."""
-    x, y, yaw = pose
-    height_px = round(width_px * 3 / 4)
+PERSPECTIVE_FOV_DEG = 55.0
+FRAME_MARGIN = 0.06
+"""The fitted perspective view keeps what it frames this fraction of the image inside each edge."""
+
+
+def _perspective_at(client, config: SimConfig, target, yaw_deg: float, distance_m: float, size) -> Camera:
+    width_px, height_px = size
     view = client.computeViewMatrixFromYawPitchRoll(
-        cameraTargetPosition=[x, y, 0.05],
-        distance=config.camera_distance_m,
-        # pybullet's camera yaw 0 looks along +y; the robot's yaw 0 faces +x.
-        yaw=math.degrees(yaw) - 90.0 + config.camera_yaw_offset_deg,
+        cameraTargetPosition=list(target),
+        distance=distance_m,
+        yaw=yaw_deg,
         pitch=config.camera_pitch_deg,
         roll=0.0,
         upAxisIndex=2,
     )
-    near, far = 0.05, 40.0
-    projection = client.computeProjectionMatrixFOV(55.0, width_px / height_px, near, far)
+    # Near and far follow the distance, so a big world's far side is not clipped and the depth
+    # buffer keeps its precision for a small one.
+    near, far = max(0.05, 0.02 * distance_m), 3.0 * distance_m + 10.0
+    projection = client.computeProjectionMatrixFOV(PERSPECTIVE_FOV_DEG, width_px / height_px, near, far)
     return Camera(tuple(view), tuple(projection), width_px, height_px, near, far)
+
+
+def _frames(camera: Camera, points_xyz: np.ndarray) -> bool:
+    """Whether every point is in front of the camera and inside the image's margin."""
+    points = np.asarray(points_xyz, dtype=float).reshape(-1, 3)
+    view = np.asarray(camera.view).reshape(4, 4).T
+    in_front = (view @ np.column_stack([points, np.ones(len(points))]).T)[2] < -camera.near_m
+    if not in_front.all():
+        return False
+    pixels, _ = camera.project(points)
+    u, v = pixels[:, 0] / camera.width_px, pixels[:, 1] / camera.height_px
+    low, high = FRAME_MARGIN, 1.0 - FRAME_MARGIN
+    return bool(np.all((u >= low) & (u <= high) & (v >= low) & (v <= high)))
+
+
+def perspective_camera(
+    client,
+    config: SimConfig,
+    pose: tuple[float, float, float],
+    width_px: int,
+    framed_m: np.ndarray | None = None,
+) -> Camera:
+    """Looking down from behind one shoulder of the robot's heading at ``pose`` (the
+    ``camera_*`` settings) at ``framed_m`` (floor points, metres: the plan and the driven path)
+    and the robot, from as close as lets them all in (never closer than ``camera_distance_m``),
+    aimed at their middle as the picture shows it: the run fills the picture, however long
+    the path."""
+    x, y, yaw = pose
+    size = (width_px, round(width_px * 3 / 4))
+    # pybullet's camera yaw 0 looks along +y; the robot's yaw 0 faces +x.
+    yaw_deg = math.degrees(yaw) - 90.0 + config.camera_yaw_offset_deg
+    floor = np.asarray([[x, y]] if framed_m is None else framed_m, dtype=float).reshape(-1, 2)
+    floor = np.vstack([floor, [[x, y]]])
+    top = config.ground_clearance_m + config.chassis_height_m
+    reach = config.footprint_radius_m
+    # The robot's footprint at its top and every framed point on the floor must be in view.
+    robot = [[x + dx, y + dy, top] for dx, dy in ((reach, 0), (-reach, 0), (0, reach), (0, -reach))]
+    points = np.vstack([np.column_stack([floor, np.zeros(len(floor))]), robot])
+    low, high = points.min(axis=0), points.max(axis=0)
+    centre = np.array([(low[0] + high[0]) / 2, (low[1] + high[1]) / 2, 0.0])
+    extent = float(np.linalg.norm(high - low)) + reach
+
+    def camera(target, distance_m: float) -> Camera:
+        return _perspective_at(client, config, target, yaw_deg, distance_m, size)
+
+    def closest(target) -> float:
+        """The least distance from which ``target`` frames every point (bisection to 1 cm)."""
+        near = config.camera_distance_m
+        if _frames(camera(target, near), points):
+            return near
+        far = max(2.0 * near, 2.0 * extent + near)
+        while not _frames(camera(target, far), points) and far < 1e4:
+            far *= 2.0
+        while far - near > 0.01:
+            middle = (near + far) / 2
+            near, far = (near, middle) if _frames(camera(target, middle), points) else (middle, far)
+        return far
+
+    # Perspective makes the near side look bigger than the far side, so aimed at the middle of
+    # the points the picture has room to spare at the far edge: aim again at the floor under
+    # the middle of what the picture shows, and come closer (deterministic: no search).
+    target = centre
+    for _ in range(3):
+        view = camera(target, closest(target))
+        pixels, _ = view.project(points)
+        middle = (pixels.min(axis=0) + pixels.max(axis=0)) / 2
+        target = _floor_under(view, middle, target)
+    return camera(target, closest(target))
+
+
+def _floor_under(camera: Camera, pixel: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """The floor point (z = 0) that ``camera`` sees at ``pixel``, or ``fallback`` if none."""
+    inverse = np.linalg.inv(
+        np.asarray(camera.projection).reshape(4, 4).T @ np.asarray(camera.view).reshape(4, 4).T
+    )
+    ndc_x = 2 * pixel[0] / camera.width_px - 1
+    ndc_y = 1 - 2 * pixel[1] / camera.height_px
+    ends = inverse @ np.array([[ndc_x, ndc_y, -1.0, 1.0], [ndc_x, ndc_y, 1.0, 1.0]]).T
+    near, far = (ends[:3] / ends[3]).T
+    if abs(far[2] - near[2]) < 1e-12:
+        return fallback
+    t = near[2] / (near[2] - far[2])
+    if not 0 < t < 1:
+        return fallback
+    point = near + t * (far - near)
+    return np.array([point[0], point[1], 0.0])
 
 
 def _polyline(image, pixels: np.ndarray, visible: np.ndarray, colour, thickness: int) -> None:
@@ -150,45 +256,235 @@ def _visible(camera: Camera, depth: np.ndarray, pixels: np.ndarray, point_depth:
     rows = np.clip(pixels[:, 1].astype(int), 0, camera.height_px - 1)
     # A path point lies on the floor; it is hidden where something nearer (an obstacle, the
     # robot) covers its pixel. Compared in metres, with 3 cm for the floor itself and depth
-    # quantisation, so the floor never hides a line drawn on it but a box or the robot does.
-    nearer = camera.linear_depth_m(depth[rows[inside], cols[inside]]) + 0.03
-    visible[inside] = camera.linear_depth_m(point_depth[inside]) <= nearer
+    # quantisation, plus half a percent of the distance for the floor's slope across a pixel
+    # when the camera stands far back, so the floor never hides a line drawn on it but a box
+    # or the robot does.
+    point_m = camera.linear_depth_m(point_depth[inside])
+    nearer = camera.linear_depth_m(depth[rows[inside], cols[inside]]) + 0.03 + 0.005 * point_m
+    visible[inside] = point_m <= nearer
     return visible
 
 
+def _on_floor(points, height_m: float = 0.003) -> np.ndarray:
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    return np.column_stack([points, np.full(len(points), height_m)])
+
+
+def _line_px(camera: Camera) -> int:
+    """The thin line width of a picture: 1 pixel per 320 of width."""
+    return max(1, camera.width_px // 320)
+
+
+def _ring_m(world: World, config: SimConfig) -> float:
+    return max(GOAL_RING_FOOTPRINTS * config.footprint_radius_m, 0.3 * world.cell_size_m)
+
+
+def _ring(image, camera: Camera, depth, centre_m, radius_m: float, colour, thickness: int) -> None:
+    """A circle on the floor, drawn where the floor under it is in view."""
+    angles = np.linspace(0.0, 2 * np.pi, 49)
+    points = np.column_stack(
+        [centre_m[0] + radius_m * np.cos(angles), centre_m[1] + radius_m * np.sin(angles)]
+    )
+    pixels, point_depth = camera.project(_on_floor(points))
+    _polyline(image, pixels, _visible(camera, depth, pixels, point_depth), colour, thickness)
+
+
+def _heading_arrow(image, camera: Camera, config: SimConfig, pose) -> None:
+    """An arrow from the robot's centre along its heading, drawn over everything (it says
+    where the robot faces, which the dark chassis seen from above does not)."""
+    x, y, yaw = (float(v) for v in pose)
+    top = config.ground_clearance_m + config.chassis_height_m
+    ahead = config.footprint_radius_m
+    pixels, _ = camera.project([[x, y, top], [x + ahead * math.cos(yaw), y + ahead * math.sin(yaw), top]])
+    centre, tip = pixels
+    direction = tip - centre
+    norm = float(np.hypot(*direction))
+    if norm == 0 or not np.all(np.isfinite(pixels)):
+        return
+    thin = _line_px(camera)
+    length = max(1.8 * norm, 14.0 * thin)  # beyond the chassis, and long enough to see
+    end = centre + direction / norm * length
+    p, q = (int(round(centre[0])), int(round(centre[1]))), (int(round(end[0])), int(round(end[1])))
+    for colour, width in ((ARROW_EDGE_RGB, 3 * thin + 2), (ARROW_RGB, thin + 1)):
+        cv2.arrowedLine(image, p, q, colour, width, cv2.LINE_AA, tipLength=0.4)
+
+
 def _overlay(
-    image, camera: Camera, depth: np.ndarray, world: World, planned_m: np.ndarray, driven_m: np.ndarray
-):
-    scale = max(1, camera.width_px // 320)
-
-    def on_floor(points):
-        points = np.asarray(points, dtype=float).reshape(-1, 2)
-        return np.column_stack([points, np.full(len(points), 0.003)])
-
-    for points, colour, thickness in ((planned_m, PATH_RGB, 2 * scale), (driven_m, DRIVEN_RGB, scale)):
+    image,
+    camera: Camera,
+    depth: np.ndarray,
+    world: World,
+    config: SimConfig,
+    planned_m: np.ndarray,
+    driven_m: np.ndarray,
+    pose,
+) -> None:
+    """The plan (thick blue), the driven path (thin orange), the start (a green disc), the goal
+    (a red ring wider than the robot) and the robot's heading over a render."""
+    thin = _line_px(camera)
+    for points, colour, thickness in (
+        (planned_m, PATH_RGB, PLANNED_PX * thin),
+        (driven_m, DRIVEN_RGB, DRIVEN_PX * thin),
+    ):
         if len(points) < 2:
             continue
-        pixels, point_depth = camera.project(on_floor(points))
+        pixels, point_depth = camera.project(_on_floor(points))
         _polyline(image, pixels, _visible(camera, depth, pixels, point_depth), colour, thickness)
-    for cell, colour in ((world.start, START_RGB), (world.goal, GOAL_RGB)):
-        pixels, point_depth = camera.project(on_floor([world.cell_centre_m(*cell)]))
-        if _visible(camera, depth, pixels, point_depth)[0]:
-            centre = (int(round(pixels[0, 0])), int(round(pixels[0, 1])))
-            cv2.circle(image, centre, 4 * scale, colour, -1, cv2.LINE_AA)
+    pixels, point_depth = camera.project(_on_floor([world.cell_centre_m(*world.start)]))
+    if _visible(camera, depth, pixels, point_depth)[0]:
+        centre = (int(round(pixels[0, 0])), int(round(pixels[0, 1])))
+        cv2.circle(image, centre, 4 * thin, START_RGB, -1, cv2.LINE_AA)
+    _heading_arrow(image, camera, config, pose)
+    # The goal last: a ring wider than the robot, over the robot and its arrow when it stands there.
+    _ring(image, camera, depth, world.cell_centre_m(*world.goal), _ring_m(world, config), GOAL_RGB, 2 * thin)
 
 
-def _grid_lines(image, camera: Camera, world: World) -> None:
-    """Cell boundaries on the floor, so the top view reads as the planner's grid."""
+def _grid_lines(image, camera: Camera, world: World, depth: np.ndarray | None = None) -> None:
+    """Cell boundaries on the floor, so the view reads as the planner's grid (and its cells as
+    a scale). With ``depth``, cell by cell where the floor is in view (a perspective view)."""
     c = world.cell_size_m
     lines = [((i * c, 0.0), (i * c, world.height * c)) for i in range(world.width + 1)]
     lines += [((0.0, j * c), (world.width * c, j * c)) for j in range(world.height + 1)]
     for start, end in lines:
-        pts = np.column_stack(
-            [np.linspace(start[0], end[0], 2), np.linspace(start[1], end[1], 2), [0.002, 0.002]]
+        cells = 1 if depth is None else max(world.width, world.height)
+        points = np.column_stack(
+            [np.linspace(start[0], end[0], cells + 1), np.linspace(start[1], end[1], cells + 1)]
         )
-        pixels, _ = camera.project(pts)
-        p, q = np.round(pixels).astype(int)
-        cv2.line(image, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), GRID_RGB, 1, cv2.LINE_8)
+        pixels, point_depth = camera.project(_on_floor(points, 0.002))
+        if depth is None:
+            p, q = np.round(pixels).astype(int)
+            cv2.line(image, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), GRID_RGB, 1, cv2.LINE_8)
+        else:
+            _polyline(image, pixels, _visible(camera, depth, pixels, point_depth), GRID_RGB, 1)
+
+
+def _font_scale(width_px: int) -> float:
+    """Hershey text at about 11 px high on a 640 px picture, never below legibility."""
+    return min(0.9, max(0.38, 0.42 * width_px / 640))
+
+
+def nice_length_m(span_m: float, fraction: float = 0.25) -> float:
+    """The longest 1, 2 or 5 x 10^k metres no longer than ``fraction`` of ``span_m``: a scale
+    bar's length."""
+    most = max(span_m * fraction, 1e-9)
+    power = 10.0 ** math.floor(math.log10(most))
+    return max(step * power for step in (1.0, 2.0, 5.0) if step * power <= most * (1 + 1e-9))
+
+
+def _metres(value_m: float) -> str:
+    return f"{value_m:g} m" if value_m >= 1 or value_m == 0 else f"{value_m * 100:g} cm"
+
+
+def _key_band(width_px: int, world: World, config: SimConfig, px_per_m: float | None) -> np.ndarray:
+    """The snapshot's key, on white below it: each mark as it is drawn with what it means, then
+    the grid's cell size and, from above (``px_per_m``), a scale bar in metres."""
+    scale = _font_scale(width_px)
+    thin = max(1, width_px // 320)
+    text_h = cv2.getTextSize("Mg", FONT, scale, 1)[0][1]
+    row_h = int(text_h * 2.2) + 4
+    swatch = max(18, int(2.4 * text_h * 1.2))
+    entries: list[tuple[int, object, str]] = []  # (glyph width, draw(band, x, y_mid), text)
+
+    def line(colour, thickness):
+        return lambda band, x, y: cv2.line(band, (x, y), (x + swatch, y), colour, thickness, cv2.LINE_AA)
+
+    def disc(band, x, y):
+        cv2.circle(band, (x + swatch // 2, y), 4 * thin, START_RGB, -1, cv2.LINE_AA)
+
+    def ring(band, x, y):
+        cv2.circle(band, (x + swatch // 2, y), max(5, text_h // 2 + 1), GOAL_RGB, 2 * thin, cv2.LINE_AA)
+
+    radius = max(5, text_h)
+    robot_w = 2 * radius + swatch // 2
+
+    def robot(band, x, y):
+        cv2.circle(band, (x + radius, y), radius, (40, 42, 48), -1, cv2.LINE_AA)
+        for colour, width in ((ARROW_EDGE_RGB, 3 * thin + 2), (ARROW_RGB, thin + 1)):
+            cv2.arrowedLine(
+                band, (x + radius, y), (x + robot_w, y), colour, width, cv2.LINE_AA, tipLength=0.3
+            )
+
+    entries += [
+        (swatch, line(PATH_RGB, PLANNED_PX * thin), "planned path"),
+        (swatch, line(DRIVEN_RGB, DRIVEN_PX * thin), "driven path"),
+        (swatch, disc, "start"),
+        (swatch, ring, "goal"),
+        (robot_w, robot, "robot where it stopped, arrow: heading"),
+    ]
+    notes = [f"grid: {_metres(world.cell_size_m)} cells"]
+    if px_per_m:
+        bar_m = nice_length_m((world.width + 2) * world.cell_size_m)
+        bar_px = max(1, int(round(bar_m * px_per_m)))
+
+        def bar(band, x, y, bar_px=bar_px):
+            cv2.rectangle(band, (x, y - 2), (x + bar_px, y + 2), INK_RGB, -1)
+            for end in (x, x + bar_px):
+                cv2.line(band, (end, y - 5), (end, y + 5), INK_RGB, 1, cv2.LINE_8)
+
+        entries.append((bar_px, bar, _metres(bar_m)))
+    else:
+        notes.append("perspective: no single scale")
+    items = [(w, draw, text) for w, draw, text in entries] + [(0, None, note) for note in notes]
+    gap, pad = int(1.2 * text_h) + 6, 8
+    rows: list[list[tuple[int, object, str, int]]] = [[]]
+    x = pad
+    for glyph_w, draw, text in items:
+        item_w = glyph_w + (10 if glyph_w else 0) + cv2.getTextSize(text, FONT, scale, 1)[0][0]
+        if rows[-1] and x + item_w > width_px - pad:
+            rows.append([])
+            x = pad
+        rows[-1].append((glyph_w, draw, text, x))
+        x += item_w + gap
+    band = np.full((row_h * len(rows) + 6, width_px, 3), KEY_RGB, dtype=np.uint8)
+    for r, row in enumerate(rows):
+        y = 3 + r * row_h + row_h // 2
+        for glyph_w, draw, text, x in row:
+            if draw is not None:
+                draw(band, x, y)
+            text_x = x + glyph_w + (10 if glyph_w else 0)
+            cv2.putText(band, text, (text_x, y + text_h // 2), FONT, scale, INK_RGB, 1, cv2.LINE_AA)
+    return band
+
+
+def wrap_text(text: str, width_px: int, scale: float) -> list[str]:
+    """``text`` broken at spaces into lines no wider than ``width_px`` in Hershey at ``scale``."""
+    lines, current = [], ""
+    for word in text.split():
+        trial = f"{current} {word}".strip()
+        if current and cv2.getTextSize(trial, FONT, scale, 1)[0][0] > width_px:
+            lines.append(current)
+            current = word
+        else:
+            current = trial
+    return [*lines, current] if current else lines
+
+
+def with_caption(image: np.ndarray, caption: list[str] | tuple[str, ...]) -> np.ndarray:
+    """``image`` under a white band with ``caption``, a line (wrapped to fit) per item."""
+    if not caption:
+        return image
+    width_px = image.shape[1]
+    scale = _font_scale(width_px)
+    text_h = cv2.getTextSize("Mg", FONT, scale, 1)[0][1]
+    line_h = int(text_h * 1.9) + 2
+    lines = [part for item in caption for part in wrap_text(item, width_px - 16, scale)]
+    band = np.full((line_h * len(lines) + 8, width_px, 3), KEY_RGB, dtype=np.uint8)
+    for k, text in enumerate(lines):
+        cv2.putText(band, text, (8, 4 + k * line_h + text_h + 3), FONT, scale, INK_RGB, 1, cv2.LINE_AA)
+    return np.concatenate([band, image], axis=0)
+
+
+def outcome_text(result: dict) -> str:
+    """How a run ended, from its ``sim.json`` metrics: reached in N s, or why not, with the
+    collisions counted."""
+    collisions = int(result.get("collisions") or 0)
+    counted = f"{collisions} collision{'' if collisions == 1 else 's'}"
+    time_s = result.get("time_s")
+    if result.get("reached_goal"):
+        return f"reached the goal in {time_s:.1f} s, {counted}"
+    failure = str(result.get("failure") or "stopped").replace("_", " ")
+    after = "" if time_s is None else f" after {time_s:.1f} s"
+    return f"did not reach the goal ({failure}{after}), {counted}"
 
 
 GPU_DEVICES = ("/dev/nvidia0", "/dev/dri/renderD128")
@@ -226,20 +522,39 @@ class SnapshotStudio:
         start = world.cell_centre_m(*world.start)
         self.robot = Robot(self.client, config, start[0], start[1], 0.0)
 
-    def top(self, planned_m, driven_m, pose, width_px: int | None = None) -> np.ndarray:
+    def top(self, planned_m, driven_m, pose, width_px: int | None = None, key: bool = False) -> np.ndarray:
+        """Straight down (:func:`top_camera`), with the marks of :func:`_overlay`; with ``key``,
+        the key and a scale bar in metres below."""
         self.robot.place(*pose)
         camera = top_camera(self.client, self.world, width_px or self.config.snapshot_px)
         image, depth = camera.render(self.client, self.renderer)
         _grid_lines(image, camera, self.world)
-        _overlay(image, camera, depth, self.world, planned_m, driven_m)
-        return image
+        _overlay(image, camera, depth, self.world, self.config, planned_m, driven_m, pose)
+        if not key:
+            return image
+        ends, _ = camera.project([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+        px_per_m = float(ends[1, 0] - ends[0, 0])
+        return np.concatenate([image, _key_band(camera.width_px, self.world, self.config, px_per_m)])
 
-    def perspective(self, planned_m, driven_m, pose, width_px: int | None = None) -> np.ndarray:
+    def perspective(
+        self, planned_m, driven_m, pose, width_px: int | None = None, key: bool = False
+    ) -> np.ndarray:
+        """From behind the robot, framing the plan and the driven path
+        (:func:`perspective_camera`); with ``key``, the key below."""
         self.robot.place(*pose)
-        camera = perspective_camera(self.client, self.config, pose, width_px or self.config.snapshot_px)
+        goal, ring = self.world.cell_centre_m(*self.world.goal), _ring_m(self.world, self.config)
+        marks = [[goal[0] + dx, goal[1] + dy] for dx, dy in ((ring, 0), (-ring, 0), (0, ring), (0, -ring))]
+        marks.append(self.world.cell_centre_m(*self.world.start))
+        framed = np.vstack([np.asarray(p, dtype=float).reshape(-1, 2) for p in (planned_m, driven_m, marks)])
+        camera = perspective_camera(
+            self.client, self.config, pose, width_px or self.config.snapshot_px, framed
+        )
         image, depth = camera.render(self.client, self.renderer)
-        _overlay(image, camera, depth, self.world, planned_m, driven_m)
-        return image
+        _grid_lines(image, camera, self.world, depth)
+        _overlay(image, camera, depth, self.world, self.config, planned_m, driven_m, pose)
+        if not key:
+            return image
+        return np.concatenate([image, _key_band(camera.width_px, self.world, self.config, None)])
 
     def close(self) -> None:
         with silenced_c_output():  # the EGL plugin reports its OpenGL context going away
@@ -251,7 +566,7 @@ def final_pose(trace: Trace) -> tuple[float, float, float]:
 
 
 def top_down_snapshot(world: World, config: SimConfig, planned_m, driven_m, pose) -> np.ndarray:
-    """Top-down RGB image: scene, robot at ``pose``, planned path (blue), driven path (red)."""
+    """Top-down RGB image: scene, robot at ``pose``, planned path (blue), driven path (orange)."""
     studio = SnapshotStudio(world, config)
     try:
         return studio.top(planned_m, driven_m, pose)
@@ -259,14 +574,17 @@ def top_down_snapshot(world: World, config: SimConfig, planned_m, driven_m, pose
         studio.close()
 
 
-def snapshots(world: World, config: SimConfig, planned_m: np.ndarray, trace: Trace) -> dict[str, np.ndarray]:
-    """``{"top": ..., "perspective": ...}`` RGB images of the robot where the run ended."""
+def snapshots(
+    world: World, config: SimConfig, planned_m: np.ndarray, trace: Trace, caption: Sequence[str] = ()
+) -> dict[str, np.ndarray]:
+    """``{"top": ..., "perspective": ...}`` RGB images of the robot where the run ended, each
+    with its key below and ``caption`` (lines: whose run, how it ended) above."""
     studio = SnapshotStudio(world, config)
     try:
         pose = final_pose(trace)
         return {
-            "top": studio.top(planned_m, trace.xy, pose),
-            "perspective": studio.perspective(planned_m, trace.xy, pose),
+            "top": with_caption(studio.top(planned_m, trace.xy, pose, key=True), caption),
+            "perspective": with_caption(studio.perspective(planned_m, trace.xy, pose, key=True), caption),
         }
     finally:
         studio.close()
@@ -367,43 +685,83 @@ def clearance_figure(trace: Trace, config: SimConfig):
     return figure
 
 
-def driven_paths_image(world: World, paths: dict[str, list[np.ndarray]], cell_px: int = 28) -> np.ndarray:
-    """The world's grid with every driven path drawn on it, one colour per label, with a legend.
+def driven_paths_figure(
+    world: World, paths: dict[str, list[np.ndarray]], title: str, notes: dict[str, str] | None = None
+):
+    """Small multiples of driven paths (matplotlib figure): one panel per label (a planner),
+    each with that label's runs drawn over the world in metres, translucent so that where
+    many runs drove the same way the line is dark; start and goal marked; ``title`` above.
 
-    ``paths`` maps a label (a planner) to a list of (N, 2) driven paths in metres.
+    ``paths`` maps a label to a list of (N, 2) driven paths in metres from the grid's corner;
+    ``notes`` adds a few words to a label's panel title (how many of its runs converged).
     """
-    image = render_world(world, cell_px=cell_px)
-    colours = [tuple(int(255 * v) for v in plt.get_cmap("tab10")(k)[:3]) for k in range(10)]
-    height_px = world.height * cell_px
+    from matplotlib.lines import Line2D
 
-    def to_pixels(points):
-        points = np.asarray(points, dtype=float).reshape(-1, 2)
-        return np.column_stack(
-            [
-                points[:, 0] / world.cell_size_m * cell_px,
-                height_px - points[:, 1] / world.cell_size_m * cell_px,
-            ]
-        )
-
-    legend = np.full((28 * max(1, len(paths)) + 8, image.shape[1], 3), 255, dtype=np.uint8)
-    for k, (label, runs) in enumerate(paths.items()):
-        colour = colours[k % len(colours)]
+    labels = list(paths) or ["no driven path"]
+    columns = 2 if len(labels) == 4 else min(len(labels), 3)  # four planners: two by two, no gaps
+    rows = math.ceil(len(labels) / columns)
+    c = world.cell_size_m
+    span_x, span_y = world.width * c, world.height * c
+    panel_in = 3.3
+    figure, axes = plt.subplots(
+        rows,
+        columns,
+        figsize=(panel_in * columns + 0.6, panel_in * span_y / span_x * rows + 1.3),
+        squeeze=False,
+        sharex=True,
+        sharey=True,
+        layout="constrained",
+    )
+    # The world beneath: free cells light, then the cell boundaries, then the obstacles dark
+    # over them (row 0 of the arrays is y = 0: origin lower).
+    free = np.broadcast_to(np.array(FREE_RGB) / 255.0, (*world.obstacles.shape, 3))
+    obstacles = np.zeros((*world.obstacles.shape, 4))
+    obstacles[world.obstacles] = [*(np.array(OBSTACLE_RGB) / 255.0), 1.0]
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    start, goal = world.cell_centre_m(*world.start), world.cell_centre_m(*world.goal)
+    for k, ax in enumerate(axes.flat):
+        if k >= len(labels):
+            ax.set_visible(False)
+            continue
+        label, runs = labels[k], paths.get(labels[k], [])
+        for layer, z in ((free, 0), (obstacles, 1.5)):
+            ax.imshow(layer, origin="lower", extent=(0, span_x, 0, span_y), interpolation="nearest", zorder=z)
+        if max(world.width, world.height) <= 64:  # cell boundaries, where they are not a blur
+            ax.set_xticks(np.arange(world.width + 1) * c, minor=True)
+            ax.set_yticks(np.arange(world.height + 1) * c, minor=True)
+            ax.grid(which="minor", color="#c8c8cc", linewidth=0.3)
+            ax.set_axisbelow(True)  # the grid (z 0.5) between the floor (0) and the obstacles (1.5)
+            ax.tick_params(which="minor", length=0)
+        alpha = min(0.9, max(0.12, 2.5 / max(1, len(runs))))
         for run in runs:
-            pixels = to_pixels(run)
-            _polyline(image, pixels, np.ones(len(pixels), dtype=bool), colour, 1)
-        y = 22 + 28 * k
-        cv2.line(legend, (10, y - 5), (40, y - 5), colour, 3, cv2.LINE_AA)
-        cv2.putText(
-            legend,
-            f"{label} ({len(runs)} run{'' if len(runs) == 1 else 's'})",
-            (50, y),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.5,
-            (20, 20, 20),
-            1,
-            cv2.LINE_AA,
-        )
-    # Start and goal on top of the paths, so they stay visible.
-    for cell, colour in ((world.start, START_RGB), (world.goal, GOAL_RGB)):
-        cv2.circle(image, cell_centre_px(world, *cell, cell_px), cell_px // 4, colour, -1, cv2.LINE_AA)
-    return np.concatenate([image, legend], axis=0)
+            run = np.asarray(run, dtype=float).reshape(-1, 2)
+            ax.plot(
+                run[:, 0], run[:, 1], color=colours[k % len(colours)], linewidth=1.1, alpha=alpha, zorder=2
+            )
+        ax.plot(*start, "o", color=np.array(START_RGB) / 255, markersize=6, zorder=3)
+        ax.plot(*goal, "o", mfc="none", mec=np.array(GOAL_RGB) / 255, mew=1.8, markersize=9, zorder=3)
+        note = (notes or {}).get(label)
+        counted = f"{label}: {len(runs)} run{'' if len(runs) == 1 else 's'}" + (f", {note}" if note else "")
+        ax.set_title(counted, fontsize=10)
+        ax.set_xlim(0, span_x)
+        ax.set_ylim(0, span_y)
+        ax.set_aspect("equal")
+        ax.tick_params(labelsize=8)
+        if k % columns == 0:
+            ax.set_ylabel("y (m)")
+        if k >= len(labels) - columns:
+            ax.set_xlabel("x (m)")
+            ax.xaxis.set_tick_params(labelbottom=True)
+    handles = [
+        Line2D(
+            [], [], color="grey", linewidth=1.1, label="driven path, one line per run (darker: more runs)"
+        ),
+        Line2D([], [], marker="o", linestyle="", color=np.array(START_RGB) / 255, label="start"),
+        Line2D(
+            [], [], marker="o", linestyle="", mfc="none", mec=np.array(GOAL_RGB) / 255, mew=1.8, label="goal"
+        ),
+        Line2D([], [], marker="s", linestyle="", color=np.array(OBSTACLE_RGB) / 255, label="obstacle"),
+    ]
+    figure.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=8, frameon=False)
+    figure.suptitle(title, fontsize=11)
+    return figure

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from iqlsim.sim.metrics import PerWheel, TraceMetrics
 
 #: Why a run ended short of the goal (``failure`` is None when it reached it).
-FAILURES = ("collision", "stuck", "timeout", "plan_incomplete")
+FAILURES = ("collision", "stuck", "timeout", "wall_clock", "plan_incomplete")
 
 #: The metric keys of ``sim.json``, in the order docs/simulation.md defines them.
 METRIC_KEYS = (

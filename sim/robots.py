@@ -23,6 +23,7 @@ import yaml
 
 from iqlsim.sim.config import SimConfig, number_problem
 from iqlsim.sim.errors import SimError
+from iqlsim.worlds.inputs import InputError, compose_yaml, decode_text, read_bytes
 
 #: SimConfig fields a robot file may set: the body, the drive, its limits and its speed loop.
 ROBOT_FIELDS = (
@@ -107,22 +108,18 @@ def resolve_robot(spec: str) -> Robot:
 def load_robot(path: str) -> Robot:
     """Read and check a robot file; raises :class:`RobotError`."""
     try:
-        with open(path, "rb") as handle:
-            data = handle.read(_MAX_BYTES + 1)
-    except FileNotFoundError:
-        raise RobotError(f"{path}: no such robot file (check the path, or name a bundled robot)") from None
-    except IsADirectoryError:
-        raise RobotError(f"{path}: is a directory (name a robot .yaml file)") from None
-    except OSError as exc:
-        raise RobotError(f"{path}: cannot read: {exc.strerror} (check the path and permissions)") from None
-    if len(data) > _MAX_BYTES:
-        raise RobotError(
-            f"{path}: larger than {_MAX_BYTES // 1024} KiB (a robot file is a short YAML mapping)"
+        text = decode_text(
+            read_bytes(
+                path,
+                "robot",
+                _MAX_BYTES,
+                missing="check the path, or name a bundled robot",
+                too_big="a robot file is a short YAML mapping",
+            ),
+            path,
         )
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise RobotError(f"{path}: not UTF-8 text (save the file as UTF-8)") from None
+    except InputError as exc:
+        raise RobotError(str(exc)) from None
     return parse_robot(text, path)
 
 
@@ -134,24 +131,9 @@ def parse_robot(text: str, path: str = "<text>") -> Robot:
         return RobotError(f"{where}: {message} ({fix})")
 
     try:
-        for event in yaml.parse(text, Loader=yaml.SafeLoader):  # before anything is built
-            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
-                mark = event.start_mark
-                raise RobotError(
-                    f"{path}:{mark.line + 1}:{mark.column + 1}: anchors and aliases are not allowed in "
-                    "robot files (write the value out)"
-                )
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else path
-        raise RobotError(
-            f"{where}: YAML syntax error: {exc.problem or exc.context} (fix the YAML there)"
-        ) from None
-    except (yaml.YAMLError, RecursionError, ValueError) as exc:
-        raise RobotError(
-            f"{path}: YAML cannot be read: {str(exc)[:200]} (write a plain YAML mapping)"
-        ) from None
+        root = compose_yaml(text, path, "robot")
+    except InputError as exc:
+        raise RobotError(str(exc)) from None
     if not isinstance(root, yaml.MappingNode):
         raise fail(
             root, "a robot file must be a YAML mapping", "write keys such as 'name:' and 'robot_mass_kg:'"

@@ -1,11 +1,15 @@
 """simulate(): the PD follower drives the plan on DiffDriveEnv; the trace becomes a SimResult.
 
 The simulator is nothing but the env run with :class:`PDPolicy` until it terminates or is
-truncated, so the env and the physics check share one stepping code path.
+truncated, so the env and the physics check share one stepping code path. Two guards keep a
+run finite whatever it is given: a plan may not have more waypoints than the world has
+states to visit (:func:`check_waypoint_count`), and a run that has not ended after
+``wall_clock_limit_s`` of real time ends as ``wall_clock``, like a timeout.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +22,12 @@ from iqlsim.sim.result import SimResult
 from iqlsim.sim.trace import Trace
 from iqlsim.worlds import World
 
+#: The most waypoints a plan may have per free cell of its world, by state model: a greedy path
+#: visits a state at most once, and a state is a cell, or a cell and one of 8 headings or none.
+WAYPOINTS_PER_FREE_CELL = {"cell": 1, "cell_heading": 9}
+#: The real time is read every this many control steps (a few milliseconds of physics).
+CLOCK_EVERY_STEPS = 64
+
 
 @dataclass(frozen=True, eq=False)
 class SimRun:
@@ -28,21 +38,36 @@ class SimRun:
     waypoints_m: np.ndarray
 
 
-def _row(observation: np.ndarray, info: dict) -> dict:
-    return {
-        "t": info["time_s"],
-        "x": observation[OBS["x_m"]],
-        "y": observation[OBS["y_m"]],
-        "yaw": observation[OBS["yaw_rad"]],
-        "v": observation[OBS["v_mps"]],
-        "omega": observation[OBS["omega_radps"]],
-        "wheel_speed_left": observation[OBS["wheel_left_radps"]],
-        "wheel_speed_right": observation[OBS["wheel_right_radps"]],
-        "torque_left": info["torque_left_nm"],
-        "torque_right": info["torque_right_nm"],
-        "clearance": info["clearance_m"],
-        "in_contact": info["in_contact"],
-    }
+_STATE = [
+    OBS[name]
+    for name in ("x_m", "y_m", "yaw_rad", "v_mps", "omega_radps", "wheel_left_radps", "wheel_right_radps")
+]
+
+
+def _row(observation: np.ndarray, info: dict) -> tuple[float, ...]:
+    """A trace row (sim.trace.TRACE_COLUMNS, in order) from a step's observation and info."""
+    return (
+        info["time_s"],
+        *observation[_STATE],
+        info["torque_left_nm"],
+        info["torque_right_nm"],
+        info["clearance_m"],
+    )
+
+
+def check_waypoint_count(world: World, count: int, source: str, state: str = "cell_heading") -> None:
+    """Refuse a plan of ``count`` waypoints that is longer than a plan on ``world`` can be: more
+    than its free cells (state model ``cell``; nine times as many for ``cell_heading``, and for
+    a path of any other origin). Such a plan revisits cells over and over, and would be driven
+    for hours."""
+    free = int(np.count_nonzero(~world.obstacles))
+    most = free * WAYPOINTS_PER_FREE_CELL.get(state, max(WAYPOINTS_PER_FREE_CELL.values()))
+    if count > most:
+        raise SimError(
+            f"{source}: {count:,} waypoints, more than a plan on world '{world.name}' can have ({most:,}: "
+            f"{free:,} free cells, each visited once{' per heading' if most > free else ''}): give a plan "
+            "that does not revisit its cells ('iqlsim plan' writes one)"
+        )
 
 
 def simulate(world: World, waypoints_m: np.ndarray, config: SimConfig) -> SimRun:
@@ -50,29 +75,40 @@ def simulate(world: World, waypoints_m: np.ndarray, config: SimConfig) -> SimRun
 
     Deterministic: a fresh physics client and scene for every call, no randomness, so the same
     inputs give the same trace and result bit for bit. Never hangs: the env ends every run by
-    the goal, a collision (policy ``stop``), the stuck detector or the time limit.
+    the goal, a collision (policy ``stop``), the stuck detector or the time limit, and a run
+    still going after ``config.wall_clock_limit_s`` of real time ends as ``wall_clock`` (the one
+    outcome that depends on the machine's speed, and only for a run that long).
     """
     points = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
     if len(points) < 2:
         raise SimError(f"a plan needs at least two waypoints to drive, got {len(points)}")
-    config.validate()
+    config.validate().check_world(world)
+    check_waypoint_count(world, len(points), "the plan")
     env = DiffDriveEnv(world, points, config)
     policy = PDPolicy(config)
     try:
         observation, info = env.reset()
-        rows = [_row(observation, info)]
         max_steps = int(np.ceil(env.time_limit_s / config.control_dt_s)) + 1
-        for _ in range(max_steps):
+        recorder = Trace.recorder(max_steps + 1)
+        recorder.append(_row(observation, info), info["in_contact"])
+        deadline = time.monotonic() + config.wall_clock_limit_s
+        for step in range(1, max_steps + 1):
             observation, _, terminated, truncated, info = env.step(policy(observation))
-            rows.append(_row(observation, info))
+            recorder.append(_row(observation, info), info["in_contact"])
             if terminated or truncated:
+                failure = info["failure"]
                 break
+            if step % CLOCK_EVERY_STEPS == 0 and time.monotonic() > deadline:
+                failure = "wall_clock"
+                break
+        else:
+            failure = info["failure"]
     finally:
         env.close()
-    trace = Trace.from_rows(rows)
+    trace = recorder.trace()
     result = SimResult(
-        reached_goal=bool(info["reached_goal"]),
-        failure=info["failure"],
+        reached_goal=bool(info["reached_goal"]) and failure is None,
+        failure=failure,
         metrics=trace_metrics(trace, points, config.near_obstacle_margin_m, config.motor_torque_limit_nm),
     )
     return SimRun(result=result, trace=trace, waypoints_m=points)

@@ -61,6 +61,11 @@ class Trace:
         columns = {name: np.array([row[name] for row in rows], dtype=float) for name in TRACE_COLUMNS}
         return cls(**columns, in_contact=np.array([bool(row["in_contact"]) for row in rows], dtype=bool))
 
+    @classmethod
+    def recorder(cls, expected_rows: int = 1024) -> TraceRecorder:
+        """A :class:`TraceRecorder` to fill row by row, as a run steps."""
+        return TraceRecorder(expected_rows)
+
     @property
     def xy(self) -> np.ndarray:
         return np.column_stack([self.x, self.y])
@@ -82,3 +87,36 @@ class Trace:
             + "\n"
             + "".join(f"{row},{frame.frame_id}\n" for row in rows)
         )
+
+
+class TraceRecorder:
+    """A trace being recorded: one preallocated float64 table (a row per control step, the
+    TRACE_COLUMNS in order) and a bool column, doubled when full. A row costs 89 bytes, where a
+    dict of numpy floats cost about 850; the values, and so every output, are the same.
+    ``expected_rows`` (the run's step limit) sizes the first table, at most ``FIRST_ROWS``."""
+
+    FIRST_ROWS = 1 << 16
+
+    def __init__(self, expected_rows: int = 1024):
+        rows = max(1, min(int(expected_rows), self.FIRST_ROWS))
+        self._table = np.empty((rows, len(TRACE_COLUMNS)), dtype=float)
+        self._contact = np.empty(rows, dtype=bool)
+        self._rows = 0
+
+    def __len__(self) -> int:
+        return self._rows
+
+    def append(self, values: tuple[float, ...], in_contact: bool) -> None:
+        """One row: the TRACE_COLUMNS' values in order, and whether the robot touched anything."""
+        if self._rows == len(self._table):
+            self._table = np.concatenate([self._table, np.empty_like(self._table)])
+            self._contact = np.concatenate([self._contact, np.empty_like(self._contact)])
+        self._table[self._rows] = values
+        self._contact[self._rows] = in_contact
+        self._rows += 1
+
+    def trace(self) -> Trace:
+        """The rows so far as a :class:`Trace` (its own arrays: recording may go on)."""
+        table = self._table[: self._rows]
+        columns = {name: table[:, k].copy() for k, name in enumerate(TRACE_COLUMNS)}
+        return Trace(**columns, in_contact=self._contact[: self._rows].copy())

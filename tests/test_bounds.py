@@ -25,20 +25,20 @@ def test_an_empty_out_is_refused_not_the_current_folder(tmp_path, monkeypatch, c
 
 def test_compare_refuses_a_thousand_workers(tmp_path, capsys):
     assert main(["compare", "--runs", "1", "--jobs", "1000", "--out", str(tmp_path / "o")]) == 2
-    assert "--jobs 1000: give 1 to 256" in capsys.readouterr().err
+    assert "--jobs 1000: must be a whole number from 1 to 256" in capsys.readouterr().err
 
 
 def test_more_workers_than_runs_start_only_as_many(monkeypatch):
-    import iqlsim.planner.train as train
+    import iqlsim.workers as workers
 
     seen = []
 
-    class Recording(train.ProcessPoolExecutor):
+    class Recording(workers.ProcessPoolExecutor):
         def __init__(self, max_workers=None, **kwargs):
             seen.append(max_workers)
             super().__init__(max_workers=max_workers, **kwargs)
 
-    monkeypatch.setattr(train, "ProcessPoolExecutor", Recording)
+    monkeypatch.setattr(workers, "ProcessPoolExecutor", Recording)
     from iqlsim.planner.config import PlannerConfig
     from iqlsim.planner.model import build_model
     from iqlsim.planner.train import RunSpec, train_batch

@@ -37,7 +37,7 @@ def test_a_world_name_that_is_not_a_plain_name_is_refused_at_load_time(tmp_path,
     assert main(["world", "validate", str(path)]) == 2
     lines = capsys.readouterr().out.strip().splitlines()  # validate lists problems on stdout
     assert len(lines) == 1 and f"{path}:1:" in lines[0] and "plain name" in lines[0], lines
-    assert len(lines[0]) < 300  # a long name is shown shortened
+    assert len(lines[0].replace(str(path), "")) < 240  # a long name is shown shortened
 
 
 def test_a_name_taken_from_the_file_name_is_made_plain(tmp_path):

@@ -102,3 +102,18 @@ def test_the_field_colour_bar_says_what_it_shows():
     middle = slice(plain.shape[0] // 2 - 20, plain.shape[0] // 2 + 20)
     text_column = slice(world.width * 24 + 6 + 24 + 4, None)
     assert (labelled[middle, text_column] != plain[middle, text_column]).any()
+
+
+def test_every_figure_is_written_as_png_and_svg_the_same_bytes_every_time(tmp_path):
+    """An SVG beside each PNG, and neither carries a date or a random id: the same figure twice
+    gives the same bytes (matplotlib salts its SVG ids with a random value unless told not to)."""
+    from iqlsim.io import write_figure_atomic
+
+    for folder in ("a", "b"):
+        write_figure_atomic(
+            tmp_path / folder / "figure_5a.png", figure_5a(RUNS, WORLDS, ["cell"], ["cql", "iql"])
+        )
+    svg = (tmp_path / "a" / "figure_5a.svg").read_bytes()
+    assert svg.startswith(b"<?xml") and b"<svg" in svg and b"<dc:date>" not in svg
+    assert svg == (tmp_path / "b" / "figure_5a.svg").read_bytes()
+    assert (tmp_path / "a" / "figure_5a.png").read_bytes() == (tmp_path / "b" / "figure_5a.png").read_bytes()

@@ -1,5 +1,9 @@
 """The Table 1 report and the claim verdicts: what they say is computed from the runs."""
 
+import json
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -11,6 +15,8 @@ from iqlsim.report import (
     csv_rows,
     optimum_summary,
     optimum_table,
+    p_value,
+    paper_table_1,
     report,
     table_1,
     verdict_matrix,
@@ -92,7 +98,133 @@ def test_unconverged_runs_enter_no_figure():
     cql_row = next(line for line in table.splitlines() if line.startswith("| CQL |"))
     assert "| 2/3 |" in cql_row
     assert f"{mean_sd([150, 160])[0]:.1f} ± {mean_sd([150, 160])[1]:.1f}" in cql_row
-    assert "175.8" in cql_row  # the paper's figure beside ours, for this paper world
+    assert "175.8" not in cql_row  # the paper's figures are a table of their own
+
+
+def test_table_1_gives_every_clearance_a_unit_and_the_paper_a_table_of_its_own():
+    runs = runs_from([(100, 1, 20, 2), (110, 1, 20, 2)], [(150, 3, 17, 1), (160, 3, 17, 1)])
+    header = [
+        c.strip()
+        for c in table_1(runs, "two_walls", "cell", ["cql", "iql"]).splitlines()[0].strip("|").split("|")
+    ]
+    assert [c for c in header if "clearance" in c] == ["min clearance (cells)", "mean clearance (cells)"]
+    assert "paper" not in header and len(header) == 12  # was 16, the paper's four interleaved
+    paper = paper_table_1("two_walls", ["cql", "iql"]).splitlines()
+    assert paper[0] == "| planner | episodes | 90° turns | 45° turns | length (cells) |"
+    assert paper[2:] == [
+        "| CQL (paper) | 175.8 | 1.6 | 7.0 | 16.2 |",
+        "| IQL (paper) | 141.1 | 0.8 | 8.0 | 19.0 |",
+    ]
+    assert paper_table_1("small", ["cql", "iql"]) is None  # not one of the paper's worlds
+    text = report(synthetic_runs({"cql": "worse"}), [("two_walls", "")], ["cell"], ["cql", "iql"], "x")
+    assert text.index("| planner | converged |") < text.index("| CQL (paper) |") < text.index("Claims")
+    assert text.count("| IQL |") == 1  # one row of ours
+
+
+def decimals_by_column(table: str) -> list[set[int]]:
+    """For each column of a markdown table, the numbers of decimals its figures are printed with."""
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in table.splitlines()[2:]]
+    columns = [set() for _ in rows[0]]
+    for row in rows:
+        for k, cell in enumerate(row):
+            for number in re.findall(r"-?\d+(?:\.(\d+))?(?![\d/])", cell.replace("/", " / ")):
+                columns[k].add(len(number))
+    return columns
+
+
+def test_table_1_prints_each_column_with_one_number_of_decimals():
+    runs = runs_from([(100, 1, 20.5, 2), (110, 1, 20, 2)], [(150, 3, 17, 1), (160, 3, 17, 1)])
+    table = table_1(runs, "two_walls", "cell", ["cql", "iql"])
+    for k, decimals in enumerate(decimals_by_column(table)[2:]):
+        assert len(decimals) == 1, (k, decimals, table)
+
+
+def physics_of(torque, clearance, time_s=40.1333):
+    per_wheel = lambda v: {"left": v, "right": v, "total": v}  # noqa: E731
+    return {
+        "reached_goal": True,
+        "failure": None,
+        "collisions": 0,
+        "time_s": time_s,
+        "torque_rms_nm": per_wheel(torque),
+        "torque_peak_nm": per_wheel(7 * torque),
+        "torque_limit_used": per_wheel(0.034),
+        "time_at_torque_limit_s": 0.0,
+        "energy_j": per_wheel(0.606),
+        "min_clearance_m": clearance,
+        "mean_clearance_m": 0.8732,
+        "time_near_obstacle_s": 7.6,
+    }
+
+
+def test_physics_tables_print_each_kind_of_figure_one_way_never_in_scientific_notation():
+    from iqlsim.physics import PHYSICS_COLUMNS, PHYSICS_DECIMALS, physics_report_section
+
+    runs = [  # identical runs (an sd of 0, or of 1e-18 after rounding) and an exact reference
+        {
+            "world": "two_walls",
+            "algo": algo,
+            "state": "cell",
+            "seed": seed,
+            "converged": True,
+            "physics": physics_of(0.00651, 0.149),
+        }
+        for algo, seeds in (("cql", 3), ("nnql", 3), ("optimal", 1))
+        for seed in range(seeds)
+    ]
+    runs[0]["physics"] = physics_of(0.00651 + 1e-18, 0.149 + 1e-17)
+    section = physics_report_section(runs)
+    table = "\n".join(line for line in section.splitlines() if line.startswith("|"))
+    assert "e-" not in table and "e+" not in table
+    assert "| CQL | 3/3 | 0.0065 ± 0.0000 |" in table and "| optimal | 1/1 | 0.0065 |" in table
+    keys = [key for _, key, _ in PHYSICS_COLUMNS if key != "collisions"]
+    for key, decimals in zip(keys, decimals_by_column(table)[2:]):
+        assert decimals == {PHYSICS_DECIMALS[key]}, key
+
+
+def test_p_values_are_printed_to_three_decimals():
+    text = claims_table(
+        claim_block(
+            synthetic_runs({"cql": "worse", "nnql": "same"}),
+            "paper",
+            "two_walls",
+            "cell",
+            ["cql", "nnql", "iql"],
+        )
+    )
+    shown = re.findall(r"p_H ([^|]+?) \|", text)
+    assert shown and all(re.fullmatch(r"< 0\.001|[01]\.\d{3}", p) for p in shown), shown
+    assert p_value(0.0001) == "< 0.001" and p_value(1.0) == "1.000" and p_value(0.0123) == "0.012"
+
+
+def test_snapshot_captions_say_what_the_report_says_and_no_seed_for_an_exact_reference():
+    from iqlsim.physics import median_caption, snapshot_alt
+
+    physics = physics_of(0.00651, 0.149)
+    reference = " ".join(
+        median_caption("two_walls", "burger", {"algo": "optimal", "seed": 0}, 1, physics, "torque_rms_nm")
+    )
+    assert (
+        "seed" not in reference
+        and "median" not in reference
+        and "_" not in reference.replace("two_walls", "")
+    )
+    assert reference.startswith("two_walls (cell states), robot burger: optimal, the exact reference")
+    assert (
+        "torque RMS 0.0065 N m, min clearance 0.149 m; reached the goal in 40.1 s, 0 collisions" in reference
+    )
+    learner = median_caption(
+        "two_walls", "burger", {"algo": "cql", "seed": 14, "state": "cell"}, 30, physics, "torque_rms_nm"
+    )
+    assert learner[0].endswith("CQL, seed 14: the median of 30 runs by torque RMS (N m)")
+    assert (
+        snapshot_alt("optimal", "burger", "two_walls", "cell")
+        == "optimal (exact reference), robot burger, two_walls (cell states)"
+    )
+    assert (
+        snapshot_alt("iql", "burger", "two_walls", "cell")
+        == "IQL, median run, robot burger, two_walls (cell states)"
+    )
 
 
 def test_claim_verdict_directions():
@@ -406,3 +538,90 @@ def test_claims_table_without_iql_or_baselines_says_why():
         claim_block(runs, "paper", "two_walls", "cell", ["cql", "iql"])
     )
     assert "run at least one" in claims_table(claim_block(runs, "paper", "two_walls", "cell", ["iql"]))
+
+
+# -- `iqlsim report`: every figure again from saved results ----------------------------------
+
+PAPER_RESULTS = Path(__file__).parent.parent / "docs" / "results" / "paper" / "results.json"
+
+
+@pytest.fixture
+def simulated_results(tmp_path):
+    """A small results.json with physics: the committed paper results cut to two_walls, cell
+    states, CQL and IQL seeds 0-2 and the references, driven by the Burger alone."""
+    data = json.loads(PAPER_RESULTS.read_text())
+    keep = [
+        {**run, "physics": {"burger": run["physics"]["burger"]}}
+        for run in data["runs"]
+        if run["world"] == "two_walls"
+        and run["state"] == "cell"
+        and run["algo"] in ("cql", "iql", "shortest", "optimal")
+        and run["seed"] < 3
+    ]
+    robots = [robot for robot in data["robots"] if robot["name"] == "burger"]
+    path = tmp_path / "results.json"
+    path.write_text(
+        json.dumps({"command": data["command"], "worlds": data["worlds"], "robots": robots, "runs": keep})
+    )
+    return path
+
+
+FIGURES = ("learning_curves", "figure_5a", "figure_5b", "driven_paths_two_walls_cell")
+
+
+def test_report_redraws_every_figure_as_png_and_svg_the_same_bytes_every_time(simulated_results, tmp_path):
+    from iqlsim.cli import main
+
+    for out in ("a", "b"):
+        assert main(["report", str(simulated_results), "--out", str(tmp_path / out)]) == 0
+    for stem in FIGURES:
+        for suffix in (".png", ".svg"):
+            drawn = (tmp_path / "a" / f"{stem}{suffix}").read_bytes()
+            assert drawn == (tmp_path / "b" / f"{stem}{suffix}").read_bytes(), stem + suffix
+    text = (tmp_path / "a" / "report.md").read_text()
+    assert "![Driven paths on two_walls (cell states), robot burger](driven_paths_two_walls_cell.png)" in text
+    assert "snapshot_" not in text  # no snapshot in --out: none linked
+
+
+def test_report_links_the_snapshots_already_in_out(simulated_results, tmp_path):
+    from iqlsim.cli import main
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "snapshot_two_walls_cell_optimal.png").write_bytes(b"a snapshot compare made")
+    assert main(["report", str(simulated_results), "--out", str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert (
+        "![optimal (exact reference), robot burger, two_walls (cell states)](snapshot_two_walls_cell_optimal.png)"
+        in text
+    )
+    assert (out / "snapshot_two_walls_cell_optimal.png").read_bytes() == b"a snapshot compare made"
+
+
+def test_report_redraws_the_figures_of_a_compare_byte_for_byte(tmp_path):
+    from iqlsim.cli import main
+
+    world = tmp_path / "small.yaml"
+    world.write_text(
+        "name: small\ncell_size: 0.25\ngrid: |\n  ........G\n  ...###...\n  .....#...\n  S....#...\n"
+    )
+    first, again = tmp_path / "first", tmp_path / "again"
+    args = [
+        "compare",
+        "--world",
+        str(world),
+        "--algos",
+        "cql",
+        "--runs",
+        "2",
+        "--protocols",
+        "paper",
+        "--quiet",
+    ]
+    assert main([*args, "--out", str(first)]) == 0
+    assert main(["report", str(first / "results.json"), "--out", str(again)]) == 0
+    for stem in FIGURES[:3]:
+        for suffix in (".png", ".svg"):
+            assert (again / f"{stem}{suffix}").read_bytes() == (first / f"{stem}{suffix}").read_bytes(), (
+                stem + suffix
+            )

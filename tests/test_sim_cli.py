@@ -135,7 +135,7 @@ def bad_plan(tmp_path, content) -> str:
         ),
         (lambda t, w, p: ["--plan", bad_plan(t, plan_dict(cells=[[1, 1]]))], "nothing to drive"),
         (lambda t, w, p: ["--plan", bad_plan(t, plan_dict(cell_size=1.0))], "not the centre"),
-        (lambda t, w, p: ["--plan", p, "--max-speed-mps", "-1"], "--max-speed-mps must be > 0"),
+        (lambda t, w, p: ["--plan", p, "--max-speed-mps", "-1"], "--max-speed-mps -1.0: must be in"),
         (
             lambda t, w, p: ["--plan", p, "--chassis-radius-m", "0.3"],
             "needs 0.4 m (the plan was made for a smaller",

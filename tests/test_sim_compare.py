@@ -53,8 +53,12 @@ def test_simulate_runs_is_in_input_order_and_independent_of_jobs():
     assert serial[0]["distance_m"] < serial[1]["distance_m"]
     assert serial[2]["failure"] == "no_path" and serial[2]["torque_rms_nm"] is None
     assert len(serial[0]["driven_path_m"]) > 10
-    image = driven_paths_figure(WORLD, [dict(run, physics=physics) for run, physics in zip(runs, serial)])
-    assert image.ndim == 3 and image.std() > 10
+    figure = driven_paths_figure(WORLD, [dict(run, physics=physics) for run, physics in zip(runs, serial)])
+    # a panel per planner that drove: CQL's one run, IQL's one (its other had no path)
+    assert [ax.get_title() for ax in figure.axes if ax.get_visible()] == [
+        "CQL: 1 run, 1 converged",
+        "IQL: 1 run, 1 converged",
+    ]
 
 
 def fake_runs(iql_torque, cql_torque, iql_clearance, cql_clearance):
@@ -160,5 +164,5 @@ def test_run_command_refuses_a_bad_sim_option_before_planning(tmp_path, capsys):
         "0",
     ]
     assert main(args) == 2
-    assert "--physics-hz must be > 0" in capsys.readouterr().err
+    assert "--physics-hz 0: must be a whole number from 60 to 10,000" in capsys.readouterr().err
     assert not out.exists()

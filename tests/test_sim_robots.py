@@ -106,7 +106,7 @@ robot_mass_kg: 2.0
         (GOOD + "wheel_radius: 0.05\n", ":5:1:", "unknown key 'wheel_radius'"),
         (GOOD + "robot_mass_kg: 3\n", ":5:1:", "given twice"),
         (GOOD.replace("2.0", "heavy"), ":4:16:", "must be a number"),
-        (GOOD.replace("2.0", "-2.0"), ":4:16:", "must be > 0"),
+        (GOOD.replace("2.0", "-2.0"), ":4:16:", "must be in (0, 1,000]"),
         (GOOD.replace("2.0", ".nan"), ":4:16:", "finite"),
         (GOOD + "chassis_shape: sphere\n", ":5:16:", "one of cylinder, box"),
         (GOOD.replace("name: mine\n", ""), ":1:1:", "'name' is missing"),

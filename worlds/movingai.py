@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import heapq
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from iqlsim.worlds.cspace import RobotSize
+from iqlsim.worlds.inputs import InputError, ascii_int, read_text, shown
 from iqlsim.worlds.lattice import MOVES, N_ACTIONS, free_regions, legal_moves
 from iqlsim.worlds.occupancy import build_world
 from iqlsim.worlds.world import DEFAULT_CELL_SIZE_M, MAX_SIDE_CELLS, Problem, World, WorldError, safe_name
@@ -25,6 +27,9 @@ from iqlsim.worlds.world import DEFAULT_CELL_SIZE_M, MAX_SIDE_CELLS, Problem, Wo
 PASSABLE, BLOCKED = ".GS", "@OTW"
 BUCKET_LENGTH = 4
 """MovingAI files its problems by optimal length in buckets of 4: bucket = floor(length / 4)."""
+MAX_FILE_BYTES = {"map": 8 << 20, "scenario": 32 << 20}
+"""Largest files read: a 2048x2048 map (refused later, but by its size in cells), and a .scen
+of 100 000 problems at up to ~300 bytes a line."""
 MAX_SCENARIO_PROBLEMS = 100_000
 """The most problems :func:`make_scenarios` writes: a bound on the work and on the file."""
 SEARCH_BUDGET_CELLS = 1_000_000
@@ -50,13 +55,9 @@ class Scenario:
 
 def _read_text(path: str, what: str) -> str:
     try:
-        return Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise WorldError.single(path, None, None, f"no such {what} file", "check the path") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise WorldError.single(
-            path, None, None, f"cannot read the {what} file: {exc}", "check the file"
-        ) from None
+        return read_text(path, what, MAX_FILE_BYTES[what])
+    except InputError as exc:
+        raise WorldError.single(exc.path, exc.line, exc.col, exc.message, exc.fix) from None
 
 
 def read_movingai_map(path: str | Path) -> np.ndarray:
@@ -72,23 +73,33 @@ def read_movingai_map(path: str | Path) -> np.ndarray:
                 path,
                 index + 1,
                 1,
-                f"expected '{expected} ...', found {lines[index] if index < len(lines) else ''!r}",
+                f"expected '{expected} ...', found {shown(lines[index] if index < len(lines) else '', 60)}",
                 "start the file with 'type octile', 'height H', 'width W', 'map'",
             )
         header[expected] = words[1]
         index += 1
+    if header["type"] != "octile":
+        raise WorldError.single(
+            path,
+            1,
+            6,
+            f"'type {header['type'][:40]}' is not a map this planner reads: MovingAI's format "
+            "defines 'type octile' (8-connected, diagonals cost sqrt 2), the moves of its lattice",
+            "give a MovingAI benchmark map, which are all 'type octile'",
+        )
     sizes = {}
     for offset, key in ((1, "height"), (2, "width")):
         text = header[key]
-        if not text.isdigit() or not 0 < int(text) <= 100_000:
+        value = ascii_int(text, max_digits=6)  # int() also reads '٨' as 8 and raises on '²'
+        if value is None or not 0 < value <= 100_000:
             raise WorldError.single(
                 path,
                 offset + 1,
                 len(key) + 2,
-                f"'{key}' must be a positive integer, got {text!r}",
+                f"'{key}' must be a positive integer (1 to 100000, ASCII digits), got {shown(text, 40)}",
                 f"write '{key} N'",
             )
-        sizes[key] = int(text)
+        sizes[key] = value
     if index >= len(lines) or lines[index].strip() != "map":
         raise WorldError.single(
             path, index + 1, 1, "expected the line 'map' before the rows", "add a line 'map'"
@@ -193,13 +204,18 @@ def read_scenario(path: str | Path, index: int) -> Scenario:
             f"expected 9 fields, found {len(fields)}",
             "write bucket, map, width, height, sx, sy, gx, gy, length",
         )
-    try:
-        width, height, sx, sy, gx, gy = (int(v) for v in fields[2:8])
-        length = float(fields[8])
-    except ValueError:
+    numbers = [ascii_int(v.strip(), max_digits=6) for v in fields[2:8]]
+    length_text = fields[8].strip()
+    if None in numbers or not re.fullmatch(r"[0-9]{1,9}(\.[0-9]{1,20})?", length_text):
         raise WorldError.single(
-            path, number, 1, "the sizes and coordinates must be integers", "check the line"
-        ) from None
+            path,
+            number,
+            1,
+            "the sizes and coordinates must be whole numbers and the length a decimal, in ASCII digits",
+            "check the line",
+        )
+    width, height, sx, sy, gx, gy = numbers
+    length = float(length_text)
     return Scenario(fields[1], width, height, (sx, sy), (gx, gy), length, number)
 
 

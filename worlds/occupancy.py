@@ -97,17 +97,26 @@ def check_size(
     resolution_m: float,
     cell_size_m: float,
     cropped: bool,
+    resolution_option: bool = False,
 ) -> None:
-    """Raise a :class:`WorldError` suggesting ``--cell-size`` (or ``--crop``) for a too-big world."""
+    """Raise a :class:`WorldError` suggesting ``--cell-size`` (or ``--crop``) for a too-big world.
+
+    ``resolution_option``: the map's resolution is not its own but ``--resolution``'s, which was
+    not given (a plain image: a pixel is a cell of ``--cell-size``); then a larger ``--cell-size``
+    alone only makes the pixels larger too, and the fix names both options.
+    """
     height_px, width_px = occupied.shape
     width = cells_for(width_px, resolution_m, cell_size_m)
     height = cells_for(height_px, resolution_m, cell_size_m)
     if width <= MAX_SIDE_CELLS and height <= MAX_SIDE_CELLS:
         return
     suggested = smallest_cell_size(width_px, height_px, resolution_m)
+    gives = f"{cells_for(width_px, resolution_m, suggested)}x{cells_for(height_px, resolution_m, suggested)} cells"
     fix = (
-        f"resample it with --cell-size {suggested:g} or larger; {suggested:g} gives "
-        f"{cells_for(width_px, resolution_m, suggested)}x{cells_for(height_px, resolution_m, suggested)} cells"
+        f"a pixel is one cell unless --resolution says what a pixel measures: give --resolution "
+        f"{resolution_m:g} --cell-size {suggested:g} or larger; {suggested:g} gives {gives}"
+        if resolution_option
+        else f"resample it with --cell-size {suggested:g} or larger; {suggested:g} gives {gives}"
     )
     box = None if cropped else free_box(occupied)
     if (

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from iqlsim.worlds.cspace import RobotSize
+from iqlsim.worlds.inputs import InputError, read_image
 from iqlsim.worlds.occupancy import build_world, check_size, crop_to_free, resample_any, robot_cell_size
 from iqlsim.worlds.world import DEFAULT_CELL_SIZE_M, World, WorldError, safe_name
 
@@ -24,17 +25,10 @@ DARK_BELOW = 0.5
 
 def read_png_obstacles(path: str | Path, dark_below: float = DARK_BELOW) -> np.ndarray:
     """Obstacle pixels bool [y, x] with y = 0 the bottom row; transparent pixels are obstacles."""
-    path = str(path)
-    if not Path(path).is_file():
-        raise WorldError.single(path, None, None, "no such image file", "check the path")
     try:
-        pixels = cv2.imread(path, cv2.IMREAD_UNCHANGED)
-    except (cv2.error, ValueError):
-        pixels = None
-    if pixels is None:
-        raise WorldError.single(
-            path, None, None, "opencv cannot read this image", "give a PNG, PGM or other image file"
-        )
+        pixels = read_image(path)
+    except InputError as exc:
+        raise WorldError.single(exc.path, exc.line, exc.col, exc.message, exc.fix) from None
     full = float(np.iinfo(pixels.dtype).max) if np.issubdtype(pixels.dtype, np.integer) else 1.0
     opaque = np.ones(pixels.shape[:2], dtype=bool)
     if pixels.ndim == 3:
@@ -76,6 +70,7 @@ def import_png(
     path = str(path)
     full = read_png_obstacles(path)
     occupied, (crop_x, crop_y) = crop_to_free(full) if crop else (full, (0, 0))
+    resolution_given = resolution_m is not None
     if resolution_m is None:
         resolution_m = cell_size_m if cell_size_m is not None else DEFAULT_CELL_SIZE_M
     cell = resolution_m if cell_size_m is None else cell_size_m
@@ -104,7 +99,7 @@ def import_png(
             lambda size: {key: pixel_to_cell(x, y, resolution_m, size) for key, (x, y) in pixels.items()},
         )
         notes.append(why)
-    check_size(path, occupied, resolution_m, cell, cropped=crop)
+    check_size(path, occupied, resolution_m, cell, cropped=crop, resolution_option=not resolution_given)
     obstacles = resample_any(occupied, resolution_m, cell)
     cells = {key: pixel_to_cell(x, y, resolution_m, cell) for key, (x, y) in pixels.items()}
     resampled = "" if cell == resolution_m else f", resampled to {cell:g} m cells"

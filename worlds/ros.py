@@ -21,8 +21,9 @@ import numpy as np
 import yaml
 
 from iqlsim.worlds.cspace import RobotSize
+from iqlsim.worlds.inputs import InputError, load_yaml, read_image, read_text, shown
 from iqlsim.worlds.occupancy import build_world, check_size, crop_to_free, resample_any, robot_cell_size
-from iqlsim.worlds.world import Problem, World, WorldError, safe_name
+from iqlsim.worlds.world import CELL_SIZE_RANGE_M, Problem, World, WorldError, safe_name
 
 MODES = ("trinary", "scale", "raw")
 DEFAULT_OCCUPIED_THRESH = 0.65
@@ -30,6 +31,8 @@ DEFAULT_FREE_THRESH = 0.196
 EXPORT_FREE_THRESH = 0.25
 """What nav2's map_saver writes; free pixels (254) are far below it either way."""
 FREE_PIXEL, OCCUPIED_PIXEL = 254, 0
+MAX_MAP_YAML_BYTES = 64 * 1024
+"""A map_server map.yaml is a few lines; a larger one is refused unread."""
 _EDGE_EPS = 1e-9
 """Cells a position lies in are found by floor(); this keeps (-1.5 - -2.85) / 0.05 = 26.999...
 from landing one cell short of a position that is exactly on a cell edge."""
@@ -61,28 +64,10 @@ def _is_number(value: Any) -> bool:
 
 def _read_yaml(path: str) -> tuple[dict, dict[str, yaml.Node]]:
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise WorldError.single(
-            path, None, None, "no such map file", "check the path to the map's .yaml"
-        ) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise WorldError.single(
-            path, None, None, f"cannot read the map file: {exc}", "check the file"
-        ) from None
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
-        raise WorldError.single(
-            path, line, col, f"YAML syntax error: {exc.problem or exc.context}", "fix the YAML syntax there"
-        ) from None
-    except (yaml.YAMLError, RecursionError, ValueError) as exc:
-        raise WorldError.single(
-            path, None, None, f"YAML cannot be read: {exc}", "write a map_server map.yaml"
-        ) from None
+        text = read_text(path, "map", MAX_MAP_YAML_BYTES, missing="check the path to the map's .yaml")
+        data, root = load_yaml(text, path, "map")
+    except InputError as exc:
+        raise WorldError.single(exc.path, exc.line, exc.col, exc.message, exc.fix) from None
     if not isinstance(root, yaml.MappingNode) or not isinstance(data, dict):
         raise WorldError.single(
             path,
@@ -119,7 +104,7 @@ def read_ros_map(path: str | Path) -> RosMap:
             Problem(None, None, "missing 'image'", "add 'image: map.pgm' naming the map's picture")
         )
     elif not isinstance(image, str) or not image:
-        bad("image", f"'image' must be a file name, got {image!r}", "write e.g. 'image: map.pgm'")
+        bad("image", f"'image' must be a file name, got {shown(image)}", "write e.g. 'image: map.pgm'")
         image = None
     resolution = data.get("resolution")
     if "resolution" not in data:
@@ -129,8 +114,15 @@ def read_ros_map(path: str | Path) -> RosMap:
     elif not _is_number(resolution) or resolution <= 0:
         bad(
             "resolution",
-            f"'resolution' must be a positive number, got {resolution!r}",
+            f"'resolution' must be a positive number, got {shown(resolution)}",
             "write metres per pixel",
+        )
+    elif not CELL_SIZE_RANGE_M[0] <= resolution <= CELL_SIZE_RANGE_M[1]:
+        low, high = CELL_SIZE_RANGE_M
+        bad(
+            "resolution",
+            f"'resolution' {resolution:g} m is out of range: a pixel is {low:g} to {high:g} m",
+            "write metres per pixel, e.g. 0.05",
         )
     origin = data.get("origin")
     if "origin" not in data:
@@ -140,19 +132,19 @@ def read_ros_map(path: str | Path) -> RosMap:
     elif not (isinstance(origin, list) and len(origin) in (2, 3) and all(_is_number(v) for v in origin)):
         bad(
             "origin",
-            f"'origin' must be [x, y, yaw] numbers, got {origin!r}",
+            f"'origin' must be [x, y, yaw] numbers, got {shown(origin)}",
             "write e.g. 'origin: [0.0, 0.0, 0.0]'",
         )
     negate = data.get("negate", 0)
     if negate not in (0, 1) or not isinstance(negate, (int, bool)):
-        bad("negate", f"'negate' must be 0 or 1, got {negate!r}", "write 'negate: 0' (dark is occupied)")
+        bad("negate", f"'negate' must be 0 or 1, got {shown(negate)}", "write 'negate: 0' (dark is occupied)")
     thresholds = {}
     for key, default in (("occupied_thresh", DEFAULT_OCCUPIED_THRESH), ("free_thresh", DEFAULT_FREE_THRESH)):
         value = data.get(key, default)
         if not _is_number(value) or not 0 <= value <= 1:
             bad(
                 key,
-                f"'{key}' must be a probability between 0 and 1, got {value!r}",
+                f"'{key}' must be a probability between 0 and 1, got {shown(value)}",
                 f"write e.g. '{key}: {default}'",
             )
             value = default
@@ -161,22 +153,16 @@ def read_ros_map(path: str | Path) -> RosMap:
         bad("free_thresh", "'free_thresh' must be below 'occupied_thresh'", "use e.g. 0.196 and 0.65")
     mode = data.get("mode", "trinary")
     if mode not in MODES:
-        bad("mode", f"'mode' must be one of {', '.join(MODES)}, got {mode!r}", "write 'mode: trinary'")
+        bad("mode", f"'mode' must be one of {', '.join(MODES)}, got {shown(mode)}", "write 'mode: trinary'")
     if problems:
         raise WorldError(path, problems)
 
     image_path = Path(image) if Path(image).is_absolute() else Path(path).parent / image
     try:
-        pixels = cv2.imread(str(image_path), cv2.IMREAD_UNCHANGED)
-    except (cv2.error, ValueError):
-        pixels = None
-    if pixels is None:
-        bad(
-            "image",
-            f"cannot read the image {str(image_path)!r}",
-            "check that the PGM or PNG exists and is not damaged",
-        )
-        raise WorldError(path, problems)
+        pixels = read_image(image_path, "map image")
+    except InputError as exc:
+        bad("image", f"the image {exc.where}: {exc.message}", exc.fix)
+        raise WorldError(path, problems) from None
     occupied_top_down = occupied_pixels(
         pixels, mode, bool(negate), thresholds["occupied_thresh"], thresholds["free_thresh"]
     )

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from iqlsim.worlds.inputs import InputError, load_yaml, read_text, shown
 from iqlsim.worlds.lattice import reachable
 
 OBSTACLE, FREE, START, GOAL = "#", ".", "S", "G"
@@ -25,6 +26,11 @@ KNOWN_KEYS = ("name", "description", "cell_size", "grid", "start", "goal", "meta
 DEFAULT_CELL_SIZE_M = 0.5
 MAX_SIDE_CELLS = 256
 """Largest grid side accepted: the tabular planners hold (cell x heading x action) tables."""
+MAX_WORLD_BYTES = 1 << 20
+"""Largest world file read: a 256x256 grid is 66 KiB, so a larger file is refused by its size
+before it is parsed."""
+CELL_SIZE_RANGE_M = (0.001, 1000.0)
+"""Smallest and largest cell a world may have: a millimetre to a kilometre."""
 
 
 @dataclass(frozen=True)
@@ -120,30 +126,10 @@ class World:
 
 
 def _read_world_text(path: str | Path) -> str:
-    path_str = str(path)
     try:
-        data = Path(path).read_bytes()
-        return data.decode("utf-8")
-    except FileNotFoundError:
-        raise WorldError.single(
-            path_str, None, None, "no such world file", "check the path, or name a bundled world"
-        ) from None
-    except IsADirectoryError:
-        raise WorldError.single(path_str, None, None, "is a directory", "name a world file") from None
-    except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        col = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1  # in bytes: the text is not decodable
-        raise WorldError.single(
-            path_str,
-            line,
-            col,
-            f"not UTF-8 text: byte 0x{data[exc.start]:02x} cannot be decoded",
-            "save the file as UTF-8",
-        ) from None
-    except OSError as exc:
-        raise WorldError.single(
-            path_str, None, None, f"cannot read: {exc.strerror}", "check the path and permissions"
-        ) from None
+        return read_text(path, "world", MAX_WORLD_BYTES, missing="check the path, or name a bundled world")
+    except InputError as exc:
+        raise WorldError.single(exc.path, exc.line, exc.col, exc.message, exc.fix) from None
 
 
 def load_world(path: str | Path) -> World:
@@ -226,27 +212,9 @@ class _Parser:
 
     def parse(self) -> World:
         try:
-            root = yaml.compose(self.text, Loader=yaml.SafeLoader)
-            data = yaml.safe_load(self.text)
-        except yaml.MarkedYAMLError as exc:
-            mark = exc.problem_mark or exc.context_mark
-            line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
-            problem = exc.problem or exc.context or "malformed YAML"
-            self.add(line, col, f"YAML syntax error: {problem}", "fix the YAML syntax at that place")
-            raise WorldError(self.path, self.problems) from None
-        except yaml.reader.ReaderError as exc:
-            # The reader reports a character offset, not a mark: turn it into line and column.
-            line = self.text.count("\n", 0, exc.position) + 1
-            col = exc.position - (self.text.rfind("\n", 0, exc.position) + 1) + 1
-            self.add(
-                line,
-                col,
-                f"the character {chr(exc.character)!r} is not allowed in YAML",
-                "delete it; world files are plain text",
-            )
-            raise WorldError(self.path, self.problems) from None
-        except (yaml.YAMLError, RecursionError, ValueError, TypeError, OverflowError) as exc:
-            self.add(None, None, f"YAML cannot be read: {exc}", "write the world as a plain YAML mapping")
+            data, root = load_yaml(self.text, self.path, "world")
+        except InputError as exc:
+            self.add(exc.line, exc.col, exc.message, exc.fix)
             raise WorldError(self.path, self.problems) from None
         if root is None or not isinstance(root, yaml.MappingNode) or not isinstance(data, dict):
             line, col = _mark(root)
@@ -262,10 +230,12 @@ class _Parser:
             key = key_node.value if isinstance(key_node, yaml.ScalarNode) else None
             if key not in KNOWN_KEYS:
                 line, col = _mark(key_node)
-                self.add(line, col, f"unknown key {key!r}", "known keys are " + ", ".join(KNOWN_KEYS))
+                self.add(
+                    line, col, f"unknown key {shown(key, 40)}", "known keys are " + ", ".join(KNOWN_KEYS)
+                )
             elif key in nodes:
                 line, col = _mark(key_node)
-                self.add(line, col, f"duplicate key {key!r}", "give each key once")
+                self.add(line, col, f"duplicate key {shown(key, 40)}", "give each key once")
             else:
                 nodes[key] = value_node
         # Only keys written in this mapping count: a YAML merge key ('<<') can bring values that
@@ -288,18 +258,17 @@ class _Parser:
             return DEFAULT_CELL_SIZE_M
         value = data["cell_size"]
         line, col = _mark(nodes.get("cell_size"))
+        low, high = CELL_SIZE_RANGE_M
+        fix = "write metres per cell, e.g. 0.5"
         if not _is_number(value):
-            fix = "write metres per cell, e.g. 0.5"
-            if isinstance(value, str) and re.fullmatch(r"[-+]?\d+[eE][-+]?\d+", value.strip()):
-                fix = f"YAML reads {value} as text: write it with a decimal point, e.g. {float(value):.1e}"
-            self.add(line, col, f"'cell_size' must be a number, got {value!r}", fix)
+            self.add(line, col, f"'cell_size' must be a number, got {shown(value)}", fix)
             return DEFAULT_CELL_SIZE_M
         if not math.isfinite(value) or value <= 0:
+            self.add(line, col, f"'cell_size' must be positive and finite, got {shown(value)}", fix)
+            return DEFAULT_CELL_SIZE_M
+        if not low <= value <= high:
             self.add(
-                line,
-                col,
-                f"'cell_size' must be positive and finite, got {value!r}",
-                "write metres per cell, e.g. 0.5",
+                line, col, f"'cell_size' {value:g} m is out of range: a cell is {low:g} to {high:g} m", fix
             )
             return DEFAULT_CELL_SIZE_M
         return float(value)
@@ -319,7 +288,9 @@ class _Parser:
             for item, item_node in zip(value, node.value, strict=True):
                 item_line, item_col = _mark(item_node)
                 if not isinstance(item, str):
-                    self.add(item_line, item_col, f"grid rows must be strings, got {item!r}", "quote the row")
+                    self.add(
+                        item_line, item_col, f"grid rows must be strings, got {shown(item)}", "quote the row"
+                    )
                     return None
                 rows.append((item, item_line, item_col))
             return rows
@@ -364,7 +335,7 @@ class _Parser:
             self.add(
                 line,
                 col,
-                f"'{key}' must be a list of two integers [x, y], got {value!r}",
+                f"'{key}' must be a list of two integers [x, y], got {shown(value)}",
                 f"write e.g. '{key}: [0, 0]'",
             )
             return None

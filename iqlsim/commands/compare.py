@@ -14,25 +14,32 @@ from pathlib import Path
 
 import numpy as np
 
+from iqlsim.bounds import Bound
 from iqlsim.commands.plan import add_plan_options, add_quiet_option, planner_config_from_args
 from iqlsim.commands.simulate import add_world_scale_option, world_robot
 from iqlsim.errors import UsageError
 from iqlsim.io import (
     check_out_dir,
     dumps_json_rows,
-    write_figure_atomic,
-    write_png_atomic,
-    write_text_atomic,
+    encode_figure,
+    encode_png,
+    figure_files,
+    write_files_atomic,
 )
-from iqlsim.options import add_options, from_args, seed
+from iqlsim.options import InRange, add_options, from_args, seed
 from iqlsim.physics import (
+    describe_runs,
     driven_paths_figure,
+    driven_paths_title,
     for_robot,
+    lost_runs,
     median_run_snapshot,
     physics_sections,
+    picture_tag,
     robot_entry,
     simulate_path,
     simulate_runs,
+    snapshot_alt,
 )
 from iqlsim.planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError
 from iqlsim.planner.plan import PlanRequest, plan_many
@@ -44,11 +51,14 @@ from iqlsim.sim.config import SimConfig
 from iqlsim.sim.fit import robot_world, scaled
 from iqlsim.sim.path_file import read_path
 from iqlsim.sim.robots import DEFAULT_ROBOT, RobotError, resolve_robot
+from iqlsim.workers import EXIT_WORKER_LOST
 from iqlsim.worlds import World, resolve_world
 
 DEFAULT_WORLDS = ("two_walls", "mixed_obstacles")
 MAX_JOBS = 256
 """More worker processes than this is a typo; fewer runs than workers start only as many."""
+JOBS = Bound(1, MAX_JOBS, "more is a typo; fewer runs than workers start only as many", whole=True)
+RUNS = Bound(1, 10_000, "seeds per planner and world; each run's curve is kept in results.json", whole=True)
 
 
 class _Once(argparse.Action):
@@ -91,8 +101,6 @@ def run(args: argparse.Namespace) -> int:
     out = check_out_dir(args.out)
     algos = _split(args.algos, "--algos", ALGORITHMS)
     states = _split(args.state, "--state", STATE_MODELS)
-    if args.runs < 1:
-        raise UsageError(f"--runs {args.runs}: give at least 1 run")
     worlds = [resolve_world(spec) for spec in world_specs(args.world)]
     names = [w.name for w in worlds]
     if len(set(names)) != len(names):
@@ -103,8 +111,6 @@ def run(args: argparse.Namespace) -> int:
     bases = {p: planner_config_from_args(args, exclude=("state",), protocol=p) for p in protocols}
     # What each protocol is recorded as (its name, plus any of its options given explicitly).
     labels = [bases[p].protocol for p in protocols]
-    if not 1 <= args.jobs <= MAX_JOBS:
-        raise UsageError(f"--jobs {args.jobs}: give 1 to {MAX_JOBS} worker processes")
     robots = _robots(args, worlds)  # checked now, before any training time is spent
     paths = _paths(args, worlds)
     planning = worlds if not robots else [robots[0].planned_on[w.name] for w in worlds]
@@ -148,7 +154,24 @@ def run(args: argparse.Namespace) -> int:
         f"{len(pictures)} snapshots)"
     )
     warn_unconverged_runs(runs)
-    return 0
+    return _warn_lost_physics(runs, robots)
+
+
+def _warn_lost_physics(runs: list[dict], robots: list) -> int:
+    """One line on stderr per robot that lost runs' physics with their worker process (the
+    report names them and leaves them out); exit code EXIT_WORKER_LOST if any, else 0."""
+    code = 0
+    for robot in robots:
+        lost = lost_runs(for_robot(runs, robot.config.robot))
+        if lost:
+            print(
+                f"iqlsim compare: the physics of {len(lost)} run(s) was lost with {robot.config.robot}'s worker "
+                f"process (killed, out of memory or crashed, each time it was driven): {describe_runs(lost)}; "
+                f"the report leaves them out: exit {EXIT_WORKER_LOST}",
+                file=sys.stderr,
+            )
+            code = EXIT_WORKER_LOST
+    return code
 
 
 def warn_unconverged_runs(runs: list[dict], stream=None) -> None:
@@ -185,14 +208,23 @@ def write_report_files(
         document["robots"] = list(robots)
     if paths:
         document["paths"] = list(paths)
-    write_text_atomic(out / "results.json", dumps_json_rows(document, "runs"))
-    write_text_atomic(out / "results.csv", buffer.getvalue())
-    write_figure_atomic(out / "learning_curves.png", learning_curves_figure(runs, names, states, algos))
-    write_figure_atomic(out / FIGURE_5A_FILE, figure_5a(runs, names, states, algos))
-    write_figure_atomic(out / FIGURE_5B_FILE, figure_5b(runs, names, states, algos))
-    for name, image in pictures.items():
-        write_png_atomic(out / name, image)
-    write_text_atomic(out / "report.md", text)
+    # Every output is made in memory, then all are written as one set (write_files_atomic): a
+    # late failure (a full disk) leaves the old set whole, never new results beside an old report.
+    files = {
+        "results.json": dumps_json_rows(document, "runs").encode("utf-8"),
+        "results.csv": buffer.getvalue().encode("utf-8"),
+        **figure_files(
+            "learning_curves.png", encode_figure(learning_curves_figure(runs, names, states, algos))
+        ),
+        **figure_files(FIGURE_5A_FILE, encode_figure(figure_5a(runs, names, states, algos))),
+        **figure_files(FIGURE_5B_FILE, encode_figure(figure_5b(runs, names, states, algos))),
+    }
+    for name, picture in pictures.items():  # a rendered snapshot (RGB), or a figure's (PNG, SVG)
+        files.update(
+            figure_files(name, picture) if isinstance(picture, tuple) else {name: encode_png(picture)}
+        )
+    files["report.md"] = text.encode("utf-8")
+    write_files_atomic(out, files)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -222,6 +254,8 @@ def _robots(args: argparse.Namespace, worlds: list[World]) -> list[_Robot]:
     for name in names:
         config = from_args(SimConfig, args, base=resolve_robot(name).config(), exclude=("robot",)).validate()
         drives = {w.name: scaled(w, args.cell_size, config) for w in worlds}
+        for drive in drives.values():
+            config.check_world(drive)  # the robot can be simulated there: before any training
         planned = {n: robot_world(w, config) for n, w in drives.items()}
         title = resolve_robot(name).title
         robots.append(
@@ -289,24 +323,24 @@ def _simulate(runs, worlds, states, algos, protocols, robots, paths, args):
     for robot in robots:
         name = robot.config.robot
         mine_robot = for_robot(runs, name)
-        robot_tag = f"{name}_" if len(robots) > 1 else ""
         for protocol in protocols:
             mine_protocol = [r for r in mine_robot if r["protocol"] == protocol]
-            tag = robot_tag + (f"{protocol.replace('@', '_w')}_" if several else "")
+            tag = picture_tag(name, len(robots) > 1, protocol, several)
             for state in states:
                 for world in worlds:
                     drives_on = robot.drives_on[world.name]
                     group = [r for r in mine_protocol if r["world"] == world.name and r["state"] == state]
                     picture = f"driven_paths_{tag}{world.name}_{state}.png"
-                    pictures[picture] = driven_paths_figure(drives_on, group)
-                    lines += [f"![all driven paths, {name}, {world.name}, {state}]({picture})", ""]
+                    title = driven_paths_title(world.name, state, name, protocol if several else None)
+                    pictures[picture] = encode_figure(driven_paths_figure(drives_on, group, title))
+                    lines += [f"![{title}]({picture})", ""]
                     for algo in [*algos, *REFERENCES]:
                         theirs = [r for r in group if r["algo"] == algo]
                         if not any(r["physics"].get("time_s") is not None for r in theirs):
                             continue
                         picture = f"snapshot_{tag}{world.name}_{state}_{algo}.png"
                         pictures[picture] = median_run_snapshot(drives_on, theirs, robot.config)
-                        lines += [f"![{algo}, median run, {name}, {world.name}, {state}]({picture})", ""]
+                        lines += [f"![{snapshot_alt(algo, name, world.name, state)}]({picture})", ""]
     entries = [robot.entry for robot in robots]
     return [*physics_sections(runs, protocols, entries, paths), "\n".join(lines)], pictures
 
@@ -327,7 +361,12 @@ def register(subparsers) -> None:
         help="comma-separated planners (default: all four)",
     )
     parser.add_argument(
-        "--runs", type=int, default=30, help="runs (seeds) per planner and world (default: 30)"
+        "--runs",
+        type=int,
+        default=30,
+        action=InRange,
+        bound=RUNS,
+        help=f"runs (seeds) per planner and world, {RUNS.interval()} (default: 30)",
     )
     parser.add_argument(
         "--seed", type=seed, default=0, help="seed of the first run; run i uses seed + i (default: 0)"
@@ -358,7 +397,9 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--jobs",
         type=int,
-        default=os.cpu_count() or 1,
+        action=InRange,
+        bound=JOBS,
+        default=min(os.cpu_count() or 1, MAX_JOBS),
         help="worker processes for training and for --simulate (each with its own physics client); results do "
         "not depend on it (default: all cores)",
     )

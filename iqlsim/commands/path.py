@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
@@ -11,21 +10,17 @@ from iqlsim.errors import UsageError
 from iqlsim.io import write_text_atomic
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.path_file import FORMATS, export_path
+from iqlsim.sim.plan_file import MAX_PLAN_BYTES
+from iqlsim.worlds.inputs import InputError, load_json, read_bytes
 
 
 def _read_plan_document(path: Path) -> dict:
     """``plan.json`` as a dict with at least two ``waypoints_m`` points (else one line)."""
     again = "give the plan.json that 'iqlsim plan' or 'iqlsim run' wrote"
     try:
-        data = json.loads(path.read_bytes().decode("utf-8"))
-    except FileNotFoundError:
-        raise SimError(f"{path}: no such plan file ({again})") from None
-    except IsADirectoryError:
-        raise SimError(f"{path}: is a folder, not a plan file (give DIR/plan.json)") from None
-    except UnicodeDecodeError:
-        raise SimError(f"{path}: the plan file is not UTF-8 text ({again})") from None
-    except json.JSONDecodeError as exc:
-        raise SimError(f"{path}:{exc.lineno}:{exc.colno}: not valid JSON: {exc.msg} ({again})") from None
+        data = load_json(read_bytes(path, "plan", MAX_PLAN_BYTES, missing=again), str(path), "plan", again)
+    except InputError as exc:
+        raise SimError(str(exc)) from None
     points = data.get("waypoints_m") if isinstance(data, dict) else None
     if not isinstance(points, list) or not all(
         isinstance(p, list)

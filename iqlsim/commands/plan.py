@@ -8,7 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from iqlsim.io import check_out_dir, write_json_atomic, write_png_atomic
+from iqlsim.io import check_out_dir, dumps_json, encode_png, write_files_atomic
 from iqlsim.options import add_options, from_args, seed
 from iqlsim.planner.config import REFERENCES, PlannerConfig
 from iqlsim.planner.plan import ALL_ALGOS, PlanResult, plan
@@ -81,11 +81,14 @@ def plan_to_dir(
     planned_on = world if robot is None else robot_world(world, robot)
     out_dir = check_out_dir(out_dir)
     result = plan(planned_on, algo, seed, config, progress=progress)
-    write_png_atomic(out_dir / "plan.png", plan_image(world, result, planned_on))
     record = result.to_dict()
     if robot is not None:
         record["robot"] = robot_record(planned_on, robot)
-    write_json_atomic(out_dir / "plan.json", record)
+    files = {
+        "plan.png": encode_png(plan_image(world, result, planned_on)),
+        "plan.json": dumps_json(record).encode(),
+    }
+    write_files_atomic(out_dir, files)  # one set: never a new plan.json beside an old plan.png
     return record
 
 

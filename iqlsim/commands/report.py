@@ -2,21 +2,31 @@
 
 Nothing is trained or simulated: the runs of a ``compare`` (its ``results.json``) are read back
 and every text and figure is drawn anew with the current report code. The physics sections come
-from the measurements stored in the runs; the snapshots, which need the simulator, are linked
+from the measurements stored in the runs, and the driven-path figures (PNG and SVG, as every
+figure) from the driven paths they stored; the snapshots, which need the simulator, are linked
 where they already are in ``--out`` (``compare`` writes them beside results.json).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import dataclasses
 from pathlib import Path
 
 from iqlsim.errors import UsageError
-from iqlsim.io import check_out_dir
-from iqlsim.physics import physics_sections, robots_of
+from iqlsim.io import check_out_dir, encode_figure
+from iqlsim.physics import (
+    driven_paths_figure,
+    driven_paths_title,
+    for_robot,
+    physics_sections,
+    picture_tag,
+    robots_of,
+    snapshot_alt,
+)
 from iqlsim.planner.config import ALGORITHMS, REFERENCES
 from iqlsim.report import TABLE_ORDER, protocol_of
+from iqlsim.worlds.inputs import InputError, load_json, read_bytes
 
 MAX_RESULTS_BYTES = 1 << 30
 
@@ -25,19 +35,16 @@ _RUN_FIELDS = {"world": str, "algo": str, "state": str, "seed": int, "converged"
 
 
 def _load_runs(path: Path) -> tuple[list[dict], str | None, dict[str, str], dict]:
-    if not path.is_file():
-        what = "no such file" if not path.exists() else "not a regular file"
-        raise UsageError(f"{path}: {what} (give the results.json that 'iqlsim compare' wrote)")
-    if path.stat().st_size > MAX_RESULTS_BYTES:
-        raise UsageError(
-            f"{path}: larger than {MAX_RESULTS_BYTES // 2**20} MiB, not a results.json of 'iqlsim compare'"
-        )
+    fix = "give the results.json that 'iqlsim compare' wrote"
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
-        raise UsageError(
-            f"{path}: not a results.json ({type(exc).__name__}); give one that 'iqlsim compare' wrote"
-        ) from None
+        data = load_json(
+            read_bytes(path, "results", MAX_RESULTS_BYTES, missing=fix, too_big=fix),
+            str(path),
+            "results",
+            fix,
+        )
+    except InputError as exc:
+        raise UsageError(str(exc)) from None
     runs = data.get("runs") if isinstance(data, dict) else None
     if not isinstance(runs, list) or not runs:
         raise UsageError(f"{path}: has no 'runs' list (give a results.json of 'iqlsim compare')")
@@ -85,6 +92,64 @@ def _description(run: dict) -> str:
     return ""
 
 
+def _drive_world(run: dict):
+    """The world ``run`` was driven on, for drawing its driven paths: its world file (a bundled
+    one by name, any other only if it is there to read) at the run's cell size; None if it
+    cannot be read (the picture is then linked as it is, if it is in ``--out``)."""
+    from iqlsim.worlds.world import WorldError, bundled_world_names, load_world, resolve_world
+
+    source, cell_size = run.get("world_file"), run.get("cell_size_m")
+    if not isinstance(source, str):
+        return None
+    try:
+        if source.startswith("worlds/") and Path(source).stem in bundled_world_names():
+            world = resolve_world(Path(source).stem)
+        elif Path(source).is_file():
+            world = load_world(source)
+        else:
+            return None
+    except (WorldError, OSError):
+        return None
+    if isinstance(cell_size, (int, float)) and not isinstance(cell_size, bool) and cell_size > 0:
+        world = dataclasses.replace(world, cell_size_m=float(cell_size))
+    return world
+
+
+def _pictures(runs, worlds, states, algos, protocols, robots, out: Path):
+    """The report's snapshots section, as ``compare --simulate`` writes it, and the driven-path
+    figures drawn again from the driven paths the runs saved ({file name: (PNG, SVG)}). The
+    snapshots need the simulator: they are linked where they are already in ``out``."""
+    lines = ["## Snapshots", ""]
+    pictures: dict[str, tuple[bytes, bytes]] = {}
+    several = len(protocols) > 1
+    for robot in robots:
+        name = robot["name"]
+        mine = [r for r in for_robot(runs, name) if r.get("physics")]
+        for protocol in protocols:
+            tag = picture_tag(name, len(robots) > 1, protocol, several)
+            for state in states:
+                for world in worlds:
+                    group = [
+                        r
+                        for r in mine
+                        if protocol_of(r) == protocol and r["world"] == world and r["state"] == state
+                    ]
+                    if not group:
+                        continue
+                    picture = f"driven_paths_{tag}{world}_{state}.png"
+                    title = driven_paths_title(world, state, name, protocol if several else None)
+                    drawn_on = _drive_world(group[0])
+                    if drawn_on is not None:
+                        pictures[picture] = encode_figure(driven_paths_figure(drawn_on, group, title))
+                    if picture in pictures or (out / picture).is_file():
+                        lines += [f"![{title}]({picture})", ""]
+                    for algo in [*algos, *REFERENCES]:
+                        snapshot = f"snapshot_{tag}{world}_{state}_{algo}.png"
+                        if (out / snapshot).is_file():
+                            lines += [f"![{snapshot_alt(algo, name, world, state)}]({snapshot})", ""]
+    return ("\n".join(lines) if len(lines) > 2 else ""), pictures
+
+
 def run(args: argparse.Namespace) -> int:
     from iqlsim.commands.compare import write_report_files
 
@@ -102,15 +167,12 @@ def run(args: argparse.Namespace) -> int:
     protocols = _first_seen(protocol_of(r) for r in runs)
     sections: list[str] = []
     robots = robots_of(runs, extras.get("robots"))
+    pictures: dict[str, tuple[bytes, bytes]] = {}
     if any(r.get("physics") for r in runs):
         sections += physics_sections(runs, protocols, robots, extras.get("paths"))
-        pictures = sorted(p.name for p in out.glob("driven_paths_*.png")) + sorted(
-            p.name for p in out.glob("snapshot_*.png")
-        )
-        if pictures:
-            sections.append(
-                "\n".join(["## Snapshots", ""] + [f"![{name[:-4]}]({name})\n" for name in pictures])
-            )
+        section, pictures = _pictures(runs, worlds, states, algos, protocols, robots, out)
+        if section:
+            sections.append(section)
     write_report_files(
         out,
         runs,
@@ -120,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
         protocols,
         command,
         sections,
-        {},
+        pictures,
         extras.get("robots", ()),
         extras.get("paths", ()),
     )

@@ -16,12 +16,12 @@ from iqlsim.errors import UsageError
 from iqlsim.io import (
     check_out_dir,
     dumps_json,
+    encode_figure,
     encode_png,
-    refuse_special,
-    write_bytes_atomic,
-    write_figure_atomic,
+    figure_files,
+    write_files_atomic,
 )
-from iqlsim.options import add_options, from_args, seed
+from iqlsim.options import InRange, add_options, from_args, seed
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.fit import FIT, check_plan_fits, is_metric, scaled
 from iqlsim.sim.path_file import DrivenPath, read_path
@@ -37,7 +37,9 @@ OUTPUT_FILES = (
     "snapshot_top.png",
     "snapshot_perspective.png",
     "torque.png",
+    "torque.svg",
     "clearance.png",
+    "clearance.svg",
 )
 VIDEO_FILE = "video.mp4"
 EXIT_ROBOT_FAILED = 3
@@ -141,8 +143,13 @@ def _cell_size(text: str) -> float | str:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected metres (a number > 0) or '{FIT}', got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"a cell size must be a number > 0, got {text!r}")
+    from iqlsim.worlds.world import CELL_SIZE_RANGE_M
+
+    low, high = CELL_SIZE_RANGE_M  # what a world file may say (a millimetre to a kilometre)
+    if not (math.isfinite(value) and low <= value <= high):
+        raise argparse.ArgumentTypeError(
+            f"a cell size must be {low:g} to {high:g} m (or '{FIT}'), got {text!r}"
+        )
     return value
 
 
@@ -171,6 +178,8 @@ def add_robot_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--clearance-margin-m",
         type=float,
+        action=InRange,
+        bound=SimConfig.field_range("clearance_margin_m"),  # the range SimConfig declares
         metavar="X",
         help="room left for tracking error beyond the robot's footprint (m; default: the robot's)",
     )
@@ -209,7 +218,9 @@ def simulate_to_dir(
         "frame": frame.to_dict(),
     }
     # Everything is made in memory first: a failure while rendering writes nothing.
-    images = snapshots(world, config, plan.waypoints_m, run.trace)
+    images = snapshots(
+        world, config, plan.waypoints_m, run.trace, snapshot_caption(world, plan, config, document)
+    )
     encoded = {
         "sim.json": dumps_json(document).encode("utf-8"),
         "trace.csv": run.trace.to_csv(frame).encode("utf-8"),
@@ -222,14 +233,38 @@ def simulate_to_dir(
     }
     if video:
         encoded[VIDEO_FILE] = encode_video(world, config, plan.waypoints_m, run.trace)
-    for name in [*encoded, *figures]:  # all or nothing: refused before the first file is written
-        refuse_special(out_dir / name)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for name, data in encoded.items():
-        write_bytes_atomic(out_dir / name, data)
     for name, figure in figures.items():
-        write_figure_atomic(out_dir / name, figure)
+        encoded.update(figure_files(name, encode_figure(figure)))
+    # One set: a late failure (a full disk) never leaves a new sim.json beside an old trace.csv.
+    write_files_atomic(out_dir, encoded)
     return document
+
+
+def snapshot_caption(world: World, plan: Plan | DrivenPath, config: SimConfig, document: dict) -> list[str]:
+    """What a snapshot of this run says above the picture: the world, whose path (the planner,
+    its seed unless it is an exact reference, and its state model; or the path file), the robot,
+    and how the run ended."""
+    from iqlsim.planner.config import REFERENCES
+    from iqlsim.report import ALGO_LABELS
+    from iqlsim.sim.render import outcome_text
+    from iqlsim.sim.robots import RobotError
+
+    if isinstance(plan, DrivenPath):
+        who = f"path {Path(plan.source).name} ({plan.fmt}, {len(plan.waypoints_m)} poses)"
+    else:
+        label = ALGO_LABELS.get(plan.algo, plan.algo)
+        seeded = " (exact reference)" if plan.algo in REFERENCES else f", seed {plan.seed}"
+        who = f"{label}{seeded}, {plan.state} states"
+    try:
+        robot = f"robot {config.robot}: {resolve_robot(config.robot).title}"
+    except RobotError:
+        robot = f"robot {config.robot}"
+    return [
+        f"{world.name}: {who}",
+        robot,
+        f"{outcome_text(document)}; torque RMS {document['torque_rms_nm']['total']:.4f} N m, "
+        f"min clearance {document['min_clearance_m']:.3f} m",
+    ]
 
 
 def _summary(document: dict, out_dir: Path) -> str:
@@ -250,26 +285,23 @@ def _plan_record(path: Path, strict: bool) -> dict:
     """plan.json as a dict, for what it records of its world and robot (``read_plan`` checks it
     as a plan later, and says what is wrong with a bad one: not ``strict``, a bad file is {});
     ``strict`` (the world comes from it) makes a file that cannot be read or parsed one line."""
-    import json
-
     if not strict:
         try:
             return _plan_record(path, strict=True)
         except UsageError:
             return {}
+    from iqlsim.sim.plan_file import MAX_PLAN_BYTES
+    from iqlsim.worlds.inputs import InputError, load_json, read_bytes
+
     try:
-        with open(path, "rb") as handle:
-            data = json.loads(handle.read(64 * 1024 * 1024))
-    except FileNotFoundError:
-        raise UsageError(
-            f"--plan {path}: no such plan file (write one with 'iqlsim plan --out DIR')"
-        ) from None
-    except OSError as exc:
-        raise UsageError(f"--plan {path}: cannot read: {exc.strerror} (check the path)") from None
-    except (ValueError, RecursionError):
-        raise UsageError(
-            f"--plan {path}: not a plan.json (not JSON): give the plan.json 'iqlsim plan' wrote"
-        ) from None
+        raw = read_bytes(path, "plan", MAX_PLAN_BYTES, missing="write one with 'iqlsim plan --out DIR'")
+    except InputError as exc:
+        raise UsageError(f"--plan {exc}") from None
+    try:
+        data = load_json(raw, str(path), "plan", "give the plan.json 'iqlsim plan' wrote")
+    except InputError as exc:
+        what = "not JSON" if exc.message.startswith("not valid JSON") else exc.message
+        raise UsageError(f"--plan {exc.where}: not a plan.json ({what}): {exc.fix}") from None
     return data if isinstance(data, dict) else {}
 
 
@@ -313,11 +345,16 @@ def run_simulate(args: argparse.Namespace) -> int:
         _robot_from_plan(args, record)
     if args.world is None:
         _world_from_plan(args, record)
+    from iqlsim.sim.runner import check_waypoint_count
+
     config, world = robot_and_world(args)
+    config.check_world(world)
     if args.path is not None:
         plan = read_path(args.path, world)
+        check_waypoint_count(world, len(plan.waypoints_m), str(args.path))
     else:
         plan = read_plan(args.plan, world)
+        check_waypoint_count(world, len(plan.waypoints), str(args.plan), plan.state)
         check_plan_fits(world, config, plan.waypoints, str(args.plan))
     check_out_dir(args.out)
     document = simulate_to_dir(world, plan, config, args.out, video=args.video)
@@ -331,6 +368,7 @@ def run_plan_and_simulate(args: argparse.Namespace) -> int:
 
     # Every option is checked before planning starts, so a bad one costs no training time.
     config, world = robot_and_world(args)
+    config.check_world(world)
     planner_config = planner_config_from_args(args)
     check_out_dir(args.out)
     record = plan_with_progress(

@@ -15,7 +15,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from iqlsim.errors import UsageError
-from iqlsim.io import check_out_dir, write_figure_atomic, write_text_atomic
+from iqlsim.io import check_out_dir, encode_figure, figure_files, write_files_atomic
 from iqlsim.progress import progress_mode
 from iqlsim.sweep import engine
 from iqlsim.sweep.spec import expand, load_spec
@@ -57,13 +57,14 @@ def write_report(store: RunStore, out: Path, command: str) -> Path:
     """report.md, results.csv and the figures, from what the store holds now."""
     spec = store.meta("spec")
     records = list(store.records())
-    figures = []
+    files: dict[str, bytes] = {}
     if any(suboptimality(r) is not None for r in records):
-        write_figure_atomic(out / "suboptimality.png", suboptimality_figure(records))
-        figures.append("suboptimality.png")
-    write_text_atomic(out / "results.csv", results_csv(records))
+        files.update(figure_files("suboptimality.png", encode_figure(suboptimality_figure(records))))
+    files["results.csv"] = results_csv(records).encode("utf-8")
+    figures = [name for name in files if name.endswith(".png")]
     text = summary_report(records, store.counts(), store.failures(), spec["name"], command, figures)
-    write_text_atomic(out / "report.md", text)  # last: a report never names files not yet there
+    files["report.md"] = text.encode("utf-8")  # last: a report never names files not yet there
+    write_files_atomic(out, files)  # one set: never a new CSV beside an old report
     return out / "report.md"
 
 

@@ -14,8 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from iqlsim.bounds import Bound
 from iqlsim.errors import UsageError
-from iqlsim.io import write_bytes_atomic, write_png_atomic, write_text_atomic
+from iqlsim.io import write_files_atomic, write_png_atomic, write_text_atomic
+from iqlsim.options import InRange
 from iqlsim.worlds.check import check_world
 from iqlsim.worlds.cspace import RobotSize, passing_cell_size_m
 from iqlsim.worlds.world import (
@@ -32,6 +34,9 @@ IMPORT_FORMATS = ("ros", "movingai", "png")
 EXPORT_FORMATS = ("ros", "movingai", "png")
 RENDER_MAX_PX = 1536
 """Longest image side ``world render`` aims for when ``--cell-px`` is not given."""
+RENDER_LIMIT_PX = 8192
+"""Longest image side ``world render`` draws (an 8192 px square is 200 MB of RGB)."""
+CELL_PX = Bound(1, 512, "and at most 8,192 px across the world's longest side", whole=True)
 
 
 def _positive_float(text: str) -> float:
@@ -121,15 +126,12 @@ def _print_first_problem(exc: WorldError, action: str) -> None:
 
 
 def _write_files(out_dir: Path, files: dict[str, bytes]) -> list[Path]:
-    written = []
-    for name, data in files.items():  # in the order given: an image before the yaml naming it
-        target = out_dir / name
-        try:
-            write_bytes_atomic(target, data)
-        except OSError as exc:
-            raise UsageError(f"cannot write {target}: {exc.strerror or exc} (choose another --out)") from None
-        written.append(target)
-    return written
+    try:  # one set, renamed in the order given: an image before the yaml naming it
+        return write_files_atomic(out_dir, files)
+    except OSError as exc:
+        raise UsageError(
+            f"cannot write {exc.filename}: {exc.strerror or exc} (choose another --out)"
+        ) from None
 
 
 def _write_world(out: str, world: World) -> World:
@@ -193,6 +195,12 @@ def run_render(args: argparse.Namespace) -> int:
     from iqlsim.worlds.render import fit_cell_px, render_world
 
     cell_px = args.cell_px or fit_cell_px(world, RENDER_MAX_PX)
+    if cell_px * max(world.width, world.height) > RENDER_LIMIT_PX:
+        most = max(1, RENDER_LIMIT_PX // max(world.width, world.height))
+        raise UsageError(
+            f"--cell-px {cell_px}: {world.name} would be {cell_px * max(world.width, world.height):,} px across, "
+            f"more than {RENDER_LIMIT_PX:,}: give --cell-px {most} or less"
+        )
 
     field = _field(world) if args.field else None
     # Eq. 2's U is a gain over a distance in cells (PlannerConfig.field_attraction, field_repulsion).
@@ -403,7 +411,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--field", action="store_true", help="overlay the potential field of Eq. 2 as a heat map"
     )
     render.add_argument(
-        "--cell-px", type=_positive_int, metavar="N", help="pixels a cell (default: fit ~1500 px)"
+        "--cell-px",
+        type=_positive_int,
+        action=InRange,
+        bound=CELL_PX,
+        metavar="N",
+        help="pixels a cell (default: fit ~1500 px)",
     )
     render.add_argument("--no-grid", action="store_true", help="leave out the grid lines")
     render.set_defaults(func=run_render)

@@ -18,13 +18,7 @@ function of its task, :mod:`iqlsim.sweep.task`).
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import ctypes.util
 import logging
-import os
-import signal
-import threading
-import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -33,9 +27,10 @@ from typing import Any
 from iqlsim.errors import UsageError
 from iqlsim.sweep.spec import RunTask
 from iqlsim.sweep.task import Outcome, attempt, run_task
+from iqlsim.workers import shutdown as _shutdown  # one mechanism for every pool (iqlsim.workers)
+from iqlsim.workers import worker_signals as _worker_signals
 
 MAX_ATTEMPTS = 3
-_PR_SET_PDEATHSIG = 1
 LOCAL = "local"
 OnOutcome = Callable[[RunTask, Outcome, int], None]
 Runner = Callable[[RunTask], dict[str, Any]]
@@ -104,48 +99,6 @@ def run_in_pool(tasks: list[RunTask], on_outcome: OnOutcome, jobs: int, runner: 
                     suspects.append(task)
         finally:
             _shutdown(pool)
-
-
-def _worker_signals() -> None:
-    """A pool worker leaves Ctrl-C and SIGTERM to the sweep, which ends the workers itself (a
-    terminal's Ctrl-C reaches every process of its group, and the sweep's own SIGTERM handler
-    would otherwise be inherited)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _die_with_parent()
-
-
-def _die_with_parent() -> None:
-    """End this worker when the sweep's process dies, even by ``kill -9`` (which leaves it no
-    chance to end its workers): Linux's PR_SET_PDEATHSIG, else a thread watching the parent."""
-    parent = os.getppid()
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0 and os.getppid() == parent:
-            return
-    except (OSError, AttributeError):
-        pass
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True).start()
-
-
-def _shutdown(pool: ProcessPoolExecutor) -> None:
-    """Stop the pool now: cancel what waits and end the workers (a Ctrl-C or SIGTERM must not
-    leave them running on)."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        if process.is_alive():
-            process.terminate()
-    for process in processes:
-        process.join(timeout=5)
-        if process.is_alive():
-            process.kill()
 
 
 def dask_available() -> bool:

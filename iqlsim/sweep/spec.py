@@ -43,6 +43,7 @@ from iqlsim.sim.robots import RobotError, resolve_robot
 from iqlsim.worlds import World, WorldError, resolve_world
 from iqlsim.worlds.cspace import RobotSize
 from iqlsim.worlds.frames import world_frame
+from iqlsim.worlds.inputs import InputError, compose_yaml, decode_text, read_bytes
 from iqlsim.worlds.world import portable_source
 
 MAX_BYTES = 256 * 1024
@@ -161,22 +162,18 @@ def load_spec(path: str | Path) -> SweepSpec:
     """Read and check a sweep file; raises :class:`SweepError`."""
     path = str(path)
     try:
-        with open(path, "rb") as handle:
-            data = handle.read(MAX_BYTES + 1)
-    except FileNotFoundError:
-        raise SweepError(f"{path}: no such sweep file (check the path; docs/sweeps.md shows one)") from None
-    except IsADirectoryError:
-        raise SweepError(f"{path}: is a directory (name a sweep .yaml file)") from None
-    except OSError as exc:
-        raise SweepError(f"{path}: cannot read: {exc.strerror} (check the path and permissions)") from None
-    if len(data) > MAX_BYTES:
-        raise SweepError(
-            f"{path}: larger than {MAX_BYTES // 1024} KiB (a sweep file is a short YAML mapping)"
+        text = decode_text(
+            read_bytes(
+                path,
+                "sweep",
+                MAX_BYTES,
+                missing="check the path; docs/sweeps.md shows one",
+                too_big="a sweep file is a short YAML mapping",
+            ),
+            path,
         )
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise SweepError(f"{path}: not UTF-8 text (save the file as UTF-8)") from None
+    except InputError as exc:
+        raise SweepError(str(exc)) from None
     return parse_spec(text, path)
 
 
@@ -277,23 +274,9 @@ def parse_spec(text: str, path: str = "<text>") -> SweepSpec:
     """Check a sweep file's text (see the module docstring); raises :class:`SweepError`."""
     reader = _Reader(path)
     try:
-        for event in yaml.parse(text, Loader=yaml.SafeLoader):  # before anything is built
-            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
-                raise SweepError(
-                    f"{_mark(path, event)}: anchors "
-                    "and aliases are not allowed in sweep files (write the value out)"
-                )
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else path
-        raise SweepError(
-            f"{where}: YAML syntax error: {exc.problem or exc.context} (fix the YAML there)"
-        ) from None
-    except (yaml.YAMLError, RecursionError, ValueError) as exc:
-        raise SweepError(
-            f"{path}: YAML cannot be read: {str(exc)[:200]} (write a plain YAML mapping)"
-        ) from None
+        root = compose_yaml(text, path, "sweep")
+    except InputError as exc:
+        raise SweepError(str(exc)) from None
     if root is None:
         raise SweepError(f"{path}: the file is empty (docs/sweeps.md shows a sweep file)")
     keys = _mapping(reader, root, "a sweep file", "write keys such as 'maps:' and 'planners:'")
@@ -411,11 +394,6 @@ def parse_spec(text: str, path: str = "<text>") -> SweepSpec:
             "split it, or use fewer seeds or problems",
         )
     return spec
-
-
-def _mark(path: str, event) -> str:
-    mark = event.start_mark
-    return f"{path}:{mark.line + 1}:{mark.column + 1}"
 
 
 def _nodes(node: yaml.Node | None) -> list[yaml.Node]:
@@ -552,7 +530,7 @@ def _maps(reader: _Reader, node: yaml.Node) -> list[MapEntry]:
         kind = kinds[0]
         value_node = keys[kind][1]
         source, path = _world_source(reader, value_node) if kind == "world" else reader.file(value_node, kind)
-        if kind != "world" and not Path(path).is_file():
+        if kind != "world" and not Path(path).exists():  # (a folder or a pipe: refused when read)
             raise reader.fail(
                 value_node,
                 f"no such {kind} file {source!r} (paths are relative to the sweep file)",
@@ -570,7 +548,7 @@ def _maps(reader: _Reader, node: yaml.Node) -> list[MapEntry]:
                 raise reader.fail(item, "'problems' needs a 'scen' file", "add scen: FILE.scen")
             scen_source, scen = reader.file(keys["scen"][1], "scen")
             scen_written = scen_source
-            if not Path(scen).is_file():
+            if not Path(scen).exists():
                 raise reader.fail(
                     keys["scen"][1],
                     f"no such scen file {scen_source!r} (paths are relative to the sweep file)",
@@ -643,6 +621,15 @@ def world_digest(world: World) -> str:
     return digest.hexdigest()
 
 
+# SimConfig fields that guard the machine rather than define the run: a run's key leaves them out,
+# so that raising a limit (or a new limit) does not make a stored sweep run everything again.
+NOT_DEFINING = ("wall_clock_limit_s",)
+
+
+def _robot_definition(robot: SimConfig) -> dict[str, Any]:
+    return {name: value for name, value in dataclasses.asdict(robot).items() if name not in NOT_DEFINING}
+
+
 def definition(task: RunTask, digest=world_digest) -> dict[str, Any]:
     """The plain data that defines a run (its key is the digest of this)."""
     if task.defines is not None:
@@ -655,7 +642,7 @@ def definition(task: RunTask, digest=world_digest) -> dict[str, Any]:
         "seed": task.seed,
         "config": task.config.to_dict(),
         "drives": [
-            {"robot": dataclasses.asdict(robot), "world": digest(drive)} for robot, drive in task.drives
+            {"robot": _robot_definition(robot), "world": digest(drive)} for robot, drive in task.drives
         ],
     }
 
