@@ -6,12 +6,26 @@ and the dataclass's own ``validate`` both check a value against that one declara
 same thing when it is out of range: the option, the value, the range and why it ends there.
 Options that are not config fields (``compare --runs``, ``world render --cell-px``) declare
 a :class:`Bound` beside their ``add_argument`` and use the same action.
+
+A number is any :class:`numbers.Real` but a bool (numpy's scalars are numbers too); a whole
+number is an :class:`numbers.Integral` (so 3.0 is refused where a count is asked for: the
+command line and the file readers give ints, and a float would reach the kernels as one).
+Integers are compared exactly, however large (a 400-digit one has no float), and a refused
+value is shown shortened (:func:`shown_value`).
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
+from typing import Any
+
+from iqlsim.worlds.inputs import shown
+
+#: An integer of at most this many bits is shown in full in a refusal (77 digits); a longer one
+#: by its number of digits (its ``str`` is long, and for more than 4300 digits raises).
+SHOWN_INT_BITS = 256
 
 
 @dataclass(frozen=True)
@@ -34,11 +48,17 @@ class Bound:
         opening, closing = "(" if self.low_open else "[", ")" if self.high_open else "]"
         return f"in {opening}{_number(self.low)}, {_number(self.high)}{closing}"
 
-    def contains(self, value: float) -> bool:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+    def contains(self, value: Any) -> bool:
+        if not _is_number(value):
             return False
-        if not math.isfinite(value) or (self.whole and value != int(value)):
+        if isinstance(value, numbers.Integral):
+            value = int(value)  # compared exactly with the float bounds, however large
+        elif self.whole:
             return False
+        else:
+            value = _finite_float(value)
+            if value is None:
+                return False
         above = value > self.low if self.low_open else value >= self.low
         below = value < self.high if self.high_open else value <= self.high
         return above and below
@@ -47,14 +67,37 @@ class Bound:
         """What is wrong with ``value`` ("must be in (0, 20] (why)"), or None if it is in range."""
         if self.contains(value):
             return None
-        if isinstance(value, float) and not math.isfinite(value):
+        if _is_number(value) and not isinstance(value, numbers.Integral) and _finite_float(value) is None:
             return "must be a finite number"
         return f"must be {self.interval()}" + (f" ({self.why})" if self.why else "")
 
     def message(self, option: str, value: float) -> str | None:
         """The one line refusing ``value`` for ``option`` (``--physics-hz 0: must be ...``)."""
         problem = self.problem(value)
-        return None if problem is None else f"{option} {value!r}: {problem}"
+        return None if problem is None else f"{option} {shown_value(value)}: {problem}"
+
+
+def _is_number(value: Any) -> bool:
+    # bool is an Integral, but True is no count; numpy's bool is no numbers.Real at all.
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _finite_float(value: numbers.Real) -> float | None:
+    """``float(value)`` if it is finite (a Fraction too large for a float is not), else None."""
+    try:
+        number = float(value)
+    except (OverflowError, ValueError):
+        return None
+    return number if math.isfinite(number) else None
+
+
+def shown_value(value: Any) -> str:
+    """``value`` as a refusal shows it: ``repr``, an integer of up to 77 digits in full, a
+    longer one as ``<an integer of 400 digits>``, any of them at most 80 characters."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        value = int(value)
+        return str(value) if value.bit_length() <= SHOWN_INT_BITS else shown(value)
+    return shown(value)
 
 
 def _number(value: float) -> str:

@@ -8,6 +8,7 @@ import errno
 import io
 import json
 import os
+import shutil
 import stat
 import tempfile
 from pathlib import Path
@@ -59,11 +60,8 @@ def refuse_special(path: Path) -> None:
         (stat.S_ISSOCK, "a socket"),
     )
     kind = next((name for test, name in kinds if test(mode)), "not a regular file")
-    raise NotARegularFile(
-        errno.EEXIST,
-        f"is {kind}, not a regular file: refusing to replace it (choose another --out)",
-        str(path),
-    )
+    # No fix in the message: whoever reports it adds one (write_files_atomic: _write_failed).
+    raise NotARegularFile(errno.EEXIST, f"is {kind}, not a regular file: refusing to replace it", str(path))
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
@@ -74,7 +72,8 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
 
 
 def _write_failed(path: Path, exc: OSError) -> Exception:
-    """A file that could not be written, as one line naming it and the fix."""
+    """A file that could not be written, as one line naming it and the fix: the one place that
+    words the fix of an output that fails (callers add none)."""
     from iqlsim.errors import UsageError
 
     full = exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC), errno.EFBIG)
@@ -102,33 +101,65 @@ def _temporary_copy(target: Path, data: bytes, mode: int) -> Path:
 
 
 def _backup(target: Path) -> Path | None:
-    """A hard link to the file at ``target`` (None if there is none, or links are not possible),
-    so that a set whose renaming fails half-way can be put back."""
+    """A copy of the file at ``target`` beside it (None if there is none), so that a set whose
+    renaming fails half-way can be put back: a hard link, else (a file system without them,
+    vfat or SMB) a copy; None too if neither can be made."""
     if not os.path.lexists(target):
         return None
     backup = target.with_name(f".{target.name}.{os.getpid()}.{os.urandom(4).hex()}.old")
     try:
         os.link(target, backup, follow_symlinks=False)
+        return backup
     except OSError:
-        return None
+        pass
+    try:
+        shutil.copy2(target, backup, follow_symlinks=False)
+    except BaseException as exc:
+        backup.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            return None
+        raise
     return backup
 
 
+def _put_back(replaced: list[Path], backups: dict[Path, Path], existed: set[Path]) -> None:
+    """Undo the renames of ``replaced``, last first: each old file from its backup, each file
+    that was not there before removed. A file that was there but has no backup keeps its new
+    content (removing it would lose the user's file); best effort, the failure is the news."""
+    for done in reversed(replaced):
+        with contextlib.suppress(OSError):
+            if done in backups:
+                backup = backups.pop(done)  # (one that cannot be put back stays beside it)
+                os.replace(backup, done)
+                # Renaming a link onto the file it links to does nothing (``done`` had not
+                # been replaced yet): remove the link.
+                backup.unlink(missing_ok=True)
+            elif done not in existed:
+                done.unlink()
+
+
 def write_files_atomic(folder: str | Path, files: dict[str, bytes]) -> list[Path]:
-    """Write ``files`` ({name: bytes}) into ``folder`` as one set: readers see the old set or
-    the whole new one, never a mix (a new results.json beside an old report.md).
+    """Write ``files`` ({name: bytes}) into ``folder`` as one set: once this returns, all are
+    new; after a failure or an interrupt (Ctrl-C, SIGTERM), the old set is whole.
 
     Each file is written to a temporary sibling and flushed to the disk; only when all of them
-    are there are they renamed into place, in the order given (a report last, so that it never
-    names a file not yet there). A failure before the renames (a full disk) removes the
-    temporary files and leaves the old set untouched; a rename that fails puts back the files
-    it had replaced. Only regular files (or nothing) are replaced (:func:`refuse_special`), and
-    a file that cannot be written is one line naming it.
+    are there are they renamed into place, one after another in the order given (a report
+    last, so that it never names a file not yet there): a reader looking during those renames
+    can see some new files beside old ones. A failure before the renames (a full disk) removes
+    the temporary files and leaves the old set untouched. A rename that fails or is
+    interrupted puts back the files already replaced, from a hard link (or, where the file
+    system has none, a copy) made of each old file before the first rename; an old file of
+    which neither could be made keeps its new content rather than being removed. Only regular
+    files (or nothing) are replaced (:func:`refuse_special`), and every failure is one
+    :class:`~iqlsim.errors.UsageError` line naming the file and the fix (:func:`_write_failed`).
     """
     folder = Path(folder)
     targets = [folder / name for name in files]
     for target in targets:  # all or nothing: refused before the first file is written
-        refuse_special(target)
+        try:
+            refuse_special(target)
+        except OSError as exc:  # NotARegularFile, or a path that cannot be looked at
+            raise _write_failed(target, exc) from None
     for parent in dict.fromkeys(target.parent for target in targets):
         try:
             parent.mkdir(parents=True, exist_ok=True)
@@ -137,6 +168,8 @@ def write_files_atomic(folder: str | Path, files: dict[str, bytes]) -> list[Path
     mode = 0o666 & ~_umask()
     temps: list[Path] = []
     backups: dict[Path, Path] = {}
+    existed: set[Path] = set()
+    replaced: list[Path] = []
     try:
         for target, data in zip(targets, files.values()):
             try:
@@ -144,22 +177,24 @@ def write_files_atomic(folder: str | Path, files: dict[str, bytes]) -> list[Path
             except OSError as exc:
                 raise _write_failed(target, exc) from None
         for target in targets:
+            if os.path.lexists(target):
+                existed.add(target)
             backup = _backup(target)
             if backup is not None:
                 backups[target] = backup
-        replaced: list[Path] = []
-        for target, temp in zip(targets, temps):
-            try:
+        try:
+            for target, temp in zip(targets, temps):
+                # Noted before the rename: an interrupt just after it still puts it back.
+                replaced.append(target)
                 os.replace(temp, target)
-            except OSError as exc:
-                for done in reversed(replaced):
-                    with contextlib.suppress(OSError):  # (best effort: the error is the news)
-                        if done in backups:
-                            os.replace(backups.pop(done), done)
-                        else:
-                            done.unlink()
-                raise _write_failed(target, exc) from None
-            replaced.append(target)
+        except BaseException as exc:  # an OSError, or Ctrl-C / SIGTERM between two renames
+            failed = replaced[-1] if replaced else None  # (an OSError is always os.replace's)
+            _put_back(replaced, backups, existed)
+            replaced.clear()
+            if isinstance(exc, OSError) and failed is not None:
+                raise _write_failed(failed, exc) from None
+            raise
+        replaced.clear()  # the new set is whole
         with contextlib.suppress(OSError):  # the renames themselves reach the disk
             dir_fd = os.open(folder, os.O_RDONLY)
             try:
@@ -168,8 +203,11 @@ def write_files_atomic(folder: str | Path, files: dict[str, bytes]) -> list[Path
                 os.close(dir_fd)
         return targets
     finally:
-        for leftover in [*temps, *backups.values()]:
+        for leftover in temps:
             leftover.unlink(missing_ok=True)
+        if not replaced:  # (a rollback cut short by a second interrupt keeps its backups)
+            for backup in backups.values():
+                backup.unlink(missing_ok=True)
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:

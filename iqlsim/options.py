@@ -4,7 +4,9 @@ Each field of a config dataclass carries its one-line documentation in
 ``field(metadata={"help": ...})`` and, for a number, its range (``"bound"``, an
 :class:`iqlsim.bounds.Bound`); :func:`add_options` turns every field into ``--field-name``, its
 range checked as it is parsed (:class:`InRange`), and :func:`from_args` builds the dataclass
-back from the parsed namespace.
+back from the parsed namespace. Numbers are parsed by :func:`whole_number` and
+:func:`real_number`, which show a refused text shortened (argparse's own ``invalid int value``
+echoes all of it) and call a whole number too long for ``int()`` what it is.
 """
 
 from __future__ import annotations
@@ -14,9 +16,42 @@ import dataclasses
 import typing
 from typing import Any, TypeVar
 
-from iqlsim.bounds import Bound, field_bound
+from iqlsim.bounds import Bound, field_bound, shown_value
+from iqlsim.worlds.inputs import shown
 
 T = TypeVar("T")
+
+
+def _long_digits(text: str) -> int | None:
+    """The number of digits of ``text`` if it is a whole number (``-123``, ``1_000``), else None."""
+    digits = text.strip().removeprefix("-").removeprefix("+").replace("_", "")
+    return len(digits) if digits.isascii() and digits.isdigit() else None
+
+
+def whole_number(text: str) -> int:
+    """argparse type of a whole number (the range is the option's :class:`InRange`)."""
+    try:
+        return int(text)
+    except ValueError:
+        digits = _long_digits(text)
+    if digits is None:  # int() refuses a whole number only for its length (4300 digits)
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {shown(text)}")
+    raise argparse.ArgumentTypeError(
+        f"{shown(text, 24)} is a whole number of {digits:,} digits, more than any option takes"
+    )
+
+
+def real_number(text: str) -> float:
+    """argparse type of a number (the range is the option's :class:`InRange`)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {shown(text)}") from None
+
+
+#: The bounded form of argparse's number types: ``add_argument(type=int)`` becomes
+#: ``type=whole_number`` wherever the option is ranged (:class:`InRange`) or generated.
+_NUMBER_TYPES = {int: whole_number, float: real_number}
 
 
 class InRange(argparse.Action):
@@ -26,6 +61,9 @@ class InRange(argparse.Action):
 
     def __init__(self, option_strings, dest, bound: Bound, **kwargs):
         self.bound = bound
+        kind = kwargs.get("type")
+        if kind in _NUMBER_TYPES:  # argparse parses with the action's type: the bounded one
+            kwargs["type"] = _NUMBER_TYPES[kind]
         super().__init__(option_strings, dest, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None):
@@ -49,7 +87,7 @@ def _bool(text: str) -> bool:
         return True
     if lowered in ("0", "false", "no", "off"):
         return False
-    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+    raise argparse.ArgumentTypeError(f"expected true or false, got {shown(text)}")
 
 
 MAX_SEED = 2**63 - 1
@@ -63,15 +101,22 @@ def seed(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+        digits = _long_digits(text)
+        if digits is None:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {shown(text)}") from None
+        # A whole number, too long for int() (4300 digits): far past MAX_SEED either way.
+        value = -1 if text.strip().startswith("-") else MAX_SEED + 1
+        got = f"a whole number of {digits:,} digits"
+    else:
+        got = shown_value(value)
     if value < 0:
-        raise argparse.ArgumentTypeError(f"a seed must be >= 0, got {value}")
+        raise argparse.ArgumentTypeError(f"a seed must be >= 0, got {got}")
     if value > MAX_SEED:
-        raise argparse.ArgumentTypeError(f"a seed must be at most 2^63 - 1 = {MAX_SEED}, got {value}")
+        raise argparse.ArgumentTypeError(f"a seed must be at most 2^63 - 1 = {MAX_SEED}, got {got}")
     return value
 
 
-_METAVARS = {int: "N", float: "X", str: "TEXT"}
+_METAVARS = {whole_number: "N", real_number: "X", str: "TEXT"}
 
 
 def _converter(hint: Any):
@@ -80,8 +125,10 @@ def _converter(hint: Any):
         return str, [str(choice) for choice in typing.get_args(hint)]
     if hint is bool:
         return _bool, None
-    if hint in (int, float, str):
-        return hint, None
+    if hint in _NUMBER_TYPES:
+        return _NUMBER_TYPES[hint], None
+    if hint is str:
+        return str, None
     raise TypeError(f"no command-line form for {hint!r}")
 
 

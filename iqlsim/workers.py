@@ -17,7 +17,6 @@ given ``on_lost``, gets ``on_lost(index)`` as its result (a record that it was l
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 import signal
 import threading
@@ -44,11 +43,14 @@ class WorkerLost(Exception):
 
     def __init__(self, index: int, deaths: int, finished: int, total: int, what: str = ""):
         self.index, self.deaths, self.finished, self.total = index, deaths, finished, total
-        self.what = what or f"item {index}"
+        self.what = what
+        # ``what`` says what the worker was doing, in runs ("training cql seed 1"); without it
+        # only map_in_workers' own terms are known: the item's place in its list, and items.
+        doing, unit = (what, "runs") if what else (f"of item {index} (counting from 0)", "items")
         super().__init__(
-            f"the worker process {self.what} died {deaths} times running alone (killed, out of memory or "
-            f"crashed), after {finished} of {total} runs had finished; nothing was written: free memory or "
-            "lower --jobs and run it again"
+            f"the worker process {doing} died {deaths} times running alone (killed, out of memory or "
+            f"crashed), after {finished} of {total} {unit} had finished; nothing was written: free memory "
+            "or lower --jobs and run it again"
         )
 
 
@@ -66,7 +68,9 @@ def die_with_parent() -> None:
     chance to end its workers): Linux's PR_SET_PDEATHSIG, else a thread watching the parent."""
     parent = os.getppid()
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        # The symbols already loaded into this process, libc's among them: no search for the
+        # library (ctypes.util.find_library runs ldconfig, in every worker as it starts).
+        libc = ctypes.CDLL(None, use_errno=True)
         if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0 and os.getppid() == parent:
             return
     except (OSError, AttributeError):

@@ -45,6 +45,8 @@ from iqlsim.workers import WorkerLost, map_in_workers
 #: The plain loop draws each run's uniforms from its generator in blocks of this many steps
 #: (one stream, however it is cut; the kernel reads it number by number, planner.stream).
 DRAW_BLOCK_STEPS = 512
+#: How many runs of a lost worker's share :class:`WorkerLost` names; the rest it counts.
+LOST_RUNS_NAMED = 3
 
 
 @dataclass(frozen=True)
@@ -493,7 +495,11 @@ def _train_in_workers(
     try:
         map_in_workers(_train_share, share_specs, jobs, on_result=share_done)  # no idle workers
     except WorkerLost as lost:
-        runs = ", ".join(f"{specs[i].algo} seed {specs[i].seed}" for i in shares[lost.index])
+        # A share holds len(specs) / n_shares runs (hundreds with a large --runs): name a few.
+        names = [f"{specs[i].algo} seed {specs[i].seed}" for i in shares[lost.index]]
+        runs = ", ".join(names[:LOST_RUNS_NAMED])
+        if len(names) > LOST_RUNS_NAMED:
+            runs += f" and {len(names) - LOST_RUNS_NAMED} more runs"
         done = sum(result is not None for result in results)
         raise WorkerLost(lost.index, lost.deaths, done, len(specs), f"training {runs}") from None
     return results  # type: ignore[return-value]

@@ -176,7 +176,13 @@ class SimConfig:
     stop_speed_mps: float = _opt(
         0.02,
         "and once the robot is slower than this (m/s)",
-        Bound(0.0, 20.0, "at most the fastest --max-speed-mps", low_open=True),
+        Bound(
+            0.0,
+            20.0,
+            "up to 20 m/s, the top of --max-speed-mps's range; at or above the robot's own top speed the "
+            "goal counts on arrival",
+            low_open=True,
+        ),
     )
     # --- simulator ---
     physics_hz: int = _opt(
@@ -241,7 +247,11 @@ class SimConfig:
     camera_pitch_deg: float = _opt(
         -35.0,
         "perspective camera pitch, negative looks down (degrees)",
-        Bound(-90.0, 90.0, "straight down to straight up"),
+        Bound(
+            -90.0,
+            -1.0,
+            "straight down to just above the horizon: at 0 and above the camera is on or under the floor",
+        ),
     )
     camera_yaw_offset_deg: float = _opt(
         -150.0,

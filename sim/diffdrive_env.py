@@ -138,10 +138,14 @@ class DiffDriveEnv(gymnasium.Env):
     ``SPEED_RANGE`` (5) times the robot's limits, the waypoint within the grid (every waypoint
     must lie on it), the path left between 0 and the plan's length plus the grid's diagonal.
     Values are clipped to these bounds, which only a collision's impulse, a policy's extreme
-    torques or a robot pushed through a wall (``collision_policy="continue"``) ever reach. It
-    is float64 because :class:`PDPolicy` and so ``sim.runner.simulate`` read the pose from it:
-    float32 would round the physics check's input and trace (gymnasium's and Stable-Baselines3's
-    env checkers accept float64, and SB3's policies cast it to float32 themselves).
+    torques or a robot pushed through a wall (``collision_policy="continue"``) ever reach (the PD
+    follower never does, on any bundled robot): ``info["observation_clipped"]`` says when a step's
+    was, and ``unclipped_observation`` holds the measurement as it was. ``sim.runner.simulate``
+    drives :class:`PDPolicy` on that and records its trace and metrics from it, so a bound can
+    only ever change what a learning policy sees, never the physics check's numbers. The
+    observation is float64 because the runner's trace is made of the same numbers: float32 would
+    round them (gymnasium's and Stable-Baselines3's env checkers accept float64, and SB3's
+    policies cast it to float32 themselves).
 
     ## Rewards
     ``progress_reward_per_m`` per metre of plan length driven, minus ``torque_cost`` times the
@@ -228,6 +232,9 @@ class DiffDriveEnv(gymnasium.Env):
         self.observation_space = observation_space(self.config, extent_m, float(self._suffix_m[0]))
         self._stepper = Stepper(self.world, self.config)
         self._path_xy: list[tuple[float, float]] = []
+        #: The last observation as measured, before it was clipped to ``observation_space``.
+        self.unclipped_observation: np.ndarray | None = None
+        self._clipped = False
 
     # -- gymnasium API --------------------------------------------------------------------
     def __deepcopy__(self, memo=None):
@@ -264,7 +271,8 @@ class DiffDriveEnv(gymnasium.Env):
         self._was_in_contact = measurement.in_contact
         self._path_xy = [(measurement.state.x_m, measurement.state.y_m)]
         self.last_measurement = measurement
-        return self._observation(measurement), self._info(measurement, reached_goal=False, failure=None)
+        observation = self._observation(measurement)
+        return observation, self._info(measurement, reached_goal=False, failure=None)
 
     def step(self, action):
         cfg = self.config
@@ -310,8 +318,9 @@ class DiffDriveEnv(gymnasium.Env):
             - (self.collision_penalty if new_contact else 0.0)
             + (self.goal_bonus if reached_goal else 0.0)
         )
+        observation = self._observation(measurement)
         info = self._info(measurement, reached_goal=reached_goal, failure=failure)
-        return self._observation(measurement), float(reward), terminated, truncated, info
+        return observation, float(reward), terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -357,8 +366,10 @@ class DiffDriveEnv(gymnasium.Env):
             ],
             dtype=np.float64,
         )
-        # A no-op within the bounds, so a PD-driven run reads the physics' own values.
-        return np.clip(observation, self.observation_space.low, self.observation_space.high, out=observation)
+        self.unclipped_observation = observation
+        clipped = np.clip(observation, self.observation_space.low, self.observation_space.high)
+        self._clipped = not np.array_equal(clipped, observation)
+        return clipped
 
     def _info(self, measurement: Measurement, reached_goal: bool, failure: str | None) -> dict:
         return {
@@ -370,6 +381,7 @@ class DiffDriveEnv(gymnasium.Env):
             "waypoint_index": self._index,
             "reached_goal": reached_goal,
             "failure": failure,
+            "observation_clipped": self._clipped,
         }
 
 

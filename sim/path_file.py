@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,8 +30,21 @@ from iqlsim.worlds.inputs import InputError, decode_text, load_yaml_documents, r
 
 FORMATS = ("nav_path", "csv")
 SNAP_M = 1e-6
+MAX_POSES = 1_000_000
+"""The most poses a path may have, whatever its length: a bound on memory alone (the reader's
+rows and a run's waypoints take ~200 bytes a pose, 200 MB here; a million poses is a 5 km path
+at 5 mm). Whether a path is too long for its world is its length in metres
+(:func:`sim.runner.check_path_length`), not its count: a planner samples at its own spacing."""
 MAX_BYTES = 64 * 1024 * 1024
-"""A path file larger than this is refused unread (a million poses of nav_path are ~200 MB)."""
+"""A path file larger than this is refused unread: a CSV of :data:`MAX_POSES` rows of full
+precision ``x,y,yaw,frame_id`` (~64 bytes a row). Its rows are counted as they are read, and
+reading stops at the first past :data:`MAX_POSES`."""
+MAX_NAV_PATH_BYTES = 2 * 1024 * 1024
+"""A ``nav_path`` larger than this is refused before it is parsed: ~8,000 poses as ``ros2 topic
+echo`` prints them (260 bytes a pose), which PyYAML (pure Python, to keep the input bounds)
+parses in ~20 s and ~300 MB; 4 MB took 47 s and 625 MB. Nav2 samples at its costmap's 5 cm, so
+this is a 400 m path; a denser or longer one drives as a CSV (``iqlsim path export --format
+csv``)."""
 
 
 def _yaws(points: np.ndarray) -> np.ndarray:
@@ -103,15 +117,22 @@ def _number(value, where: str) -> float:
 
 
 def _read_csv(text: str, source: str) -> tuple[list[tuple[float, float]], str | None]:
-    rows = [row for row in csv.reader(io.StringIO(text)) if row and any(cell.strip() for cell in row)]
-    if not rows:
+    # Row by row, never all rows at once: a file of short rows holds more than MAX_POSES.
+    rows = (row for row in csv.reader(io.StringIO(text)) if row and any(cell.strip() for cell in row))
+    first = next(rows, None)
+    if first is None:
         raise SimError(f"{source}: the path file is empty (give x,y rows in metres)")
-    names = [cell.strip().lower() for cell in rows[0]]
+    names = [cell.strip().lower() for cell in first]
     start = 1 if not _is_float(names[0]) else 0
     x_col, y_col = (names.index("x"), names.index("y")) if start and {"x", "y"} <= set(names) else (0, 1)
     frame_col = names.index("frame_id") if start and "frame_id" in names else None
     points, frames = [], set()
-    for number, row in enumerate(rows[start:], start=start + 1):
+    for number, row in enumerate(rows if start else itertools.chain([first], rows), start=start + 1):
+        if len(points) == MAX_POSES:
+            raise SimError(
+                f"{source}: more than {MAX_POSES:,} points, more than a path may have (the memory a run "
+                "keeps a pose): sample the path more coarsely"
+            )
         where = f"{source}:{number}"
         try:
             x, y = float(row[x_col]), float(row[y_col])
@@ -193,6 +214,12 @@ def read_path(path: str | Path, world: World) -> DrivenPath:
         raise SimError(str(exc)) from None
     is_yaml = "poses" in text[:4096] or text.lstrip().startswith(("header", "---"))
     fmt = "nav_path" if is_yaml else "csv"
+    if is_yaml and len(raw) > MAX_NAV_PATH_BYTES:
+        raise SimError(
+            f"{source}: a nav_path of {len(raw) / 2**20:.1f} MB, more than the {MAX_NAV_PATH_BYTES // 2**20} MB "
+            "(~8,000 poses) one is read in (its YAML parses at ~100 kB/s): give the path as a CSV of x,y "
+            "('iqlsim path export --format csv' writes one), which may hold a million points"
+        )
     points, frame_id = (_read_nav_path if is_yaml else _read_csv)(text, source)
     frame = world_frame(world)
     if frame_id not in (None, "", frame.frame_id):

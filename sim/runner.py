@@ -2,13 +2,16 @@
 
 The simulator is nothing but the env run with :class:`PDPolicy` until it terminates or is
 truncated, so the env and the physics check share one stepping code path. Two guards keep a
-run finite whatever it is given: a plan may not have more waypoints than the world has
-states to visit (:func:`check_waypoint_count`), and a run that has not ended after
-``wall_clock_limit_s`` of real time ends as ``wall_clock``, like a timeout.
+run finite whatever it is given: a path may not be longer than a plan on its world can be
+(:func:`check_path_length`: each state visited once, a cell's diagonal a move; a grid plan is
+also checked by its count of waypoints, :func:`check_waypoint_count`, where it is read), and a
+run that has not ended after ``wall_clock_limit_s`` of real time ends as ``wall_clock``, like a
+timeout.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -18,6 +21,7 @@ from iqlsim.sim.config import SimConfig
 from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.metrics import trace_metrics
+from iqlsim.sim.path_file import MAX_POSES
 from iqlsim.sim.result import SimResult
 from iqlsim.sim.trace import Trace
 from iqlsim.worlds import World
@@ -45,7 +49,7 @@ _STATE = [
 
 
 def _row(observation: np.ndarray, info: dict) -> tuple[float, ...]:
-    """A trace row (sim.trace.TRACE_COLUMNS, in order) from a step's observation and info."""
+    """A trace row (sim.trace.TRACE_COLUMNS, in order) from a step's unclipped observation and info."""
     return (
         info["time_s"],
         *observation[_STATE],
@@ -56,10 +60,10 @@ def _row(observation: np.ndarray, info: dict) -> tuple[float, ...]:
 
 
 def check_waypoint_count(world: World, count: int, source: str, state: str = "cell_heading") -> None:
-    """Refuse a plan of ``count`` waypoints that is longer than a plan on ``world`` can be: more
-    than its free cells (state model ``cell``; nine times as many for ``cell_heading``, and for
-    a path of any other origin). Such a plan revisits cells over and over, and would be driven
-    for hours."""
+    """Refuse a grid plan of ``count`` waypoints (cells) that is longer than a plan on ``world``
+    can be: more than its free cells (state model ``cell``; nine times as many for
+    ``cell_heading``). Such a plan revisits cells over and over, and would be driven for hours.
+    A path in metres is checked by its length instead (:func:`check_path_length`)."""
     free = int(np.count_nonzero(~world.obstacles))
     most = free * WAYPOINTS_PER_FREE_CELL.get(state, max(WAYPOINTS_PER_FREE_CELL.values()))
     if count > most:
@@ -67,6 +71,30 @@ def check_waypoint_count(world: World, count: int, source: str, state: str = "ce
             f"{source}: {count:,} waypoints, more than a plan on world '{world.name}' can have ({most:,}: "
             f"{free:,} free cells, each visited once{' per heading' if most > free else ''}): give a plan "
             "that does not revisit its cells ('iqlsim plan' writes one)"
+        )
+
+
+def check_path_length(world: World, waypoints_m: np.ndarray, source: str) -> None:
+    """Refuse a path (metres) longer than a plan on ``world`` can be: each free cell visited once
+    per heading (nine states a cell, as :func:`check_waypoint_count` allows a ``cell_heading``
+    plan), each move at most a cell's diagonal. Its number of poses is not the measure (a
+    planner samples its path at its own spacing, Nav2 at 5 cm, others at millimetres), but is
+    bounded for memory alone (``sim.path_file.MAX_POSES``). A grid plan within its count passes."""
+    points = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
+    if len(points) > MAX_POSES:
+        raise SimError(
+            f"{source}: {len(points):,} points, more than a path may have ({MAX_POSES:,}, for the memory a run "
+            "keeps a point): sample the path more coarsely"
+        )
+    free = int(np.count_nonzero(~world.obstacles))
+    states = free * max(WAYPOINTS_PER_FREE_CELL.values())
+    most_m = states * math.sqrt(2.0) * world.cell_size_m
+    length_m = float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
+    if not length_m <= most_m:  # (a NaN length too)
+        raise SimError(
+            f"{source}: a path of {length_m:,.1f} m, longer than a plan on world '{world.name}' can be "
+            f"({most_m:,.1f} m: {free:,} free cells, each visited once per heading, a cell's diagonal at a time): "
+            "give a path that does not revisit its cells"
         )
 
 
@@ -83,18 +111,20 @@ def simulate(world: World, waypoints_m: np.ndarray, config: SimConfig) -> SimRun
     if len(points) < 2:
         raise SimError(f"a plan needs at least two waypoints to drive, got {len(points)}")
     config.validate().check_world(world)
-    check_waypoint_count(world, len(points), "the plan")
+    check_path_length(world, points, "the plan")
     env = DiffDriveEnv(world, points, config)
     policy = PDPolicy(config)
     try:
-        observation, info = env.reset()
+        # The follower, the trace and the metrics read the measurement as it was: the env clips
+        # its observation to its space for a learning policy, which would saturate them.
+        _, info = env.reset()
         max_steps = int(np.ceil(env.time_limit_s / config.control_dt_s)) + 1
         recorder = Trace.recorder(max_steps + 1)
-        recorder.append(_row(observation, info), info["in_contact"])
+        recorder.append(_row(env.unclipped_observation, info), info["in_contact"])
         deadline = time.monotonic() + config.wall_clock_limit_s
         for step in range(1, max_steps + 1):
-            observation, _, terminated, truncated, info = env.step(policy(observation))
-            recorder.append(_row(observation, info), info["in_contact"])
+            _, _, terminated, truncated, info = env.step(policy(env.unclipped_observation))
+            recorder.append(_row(env.unclipped_observation, info), info["in_contact"])
             if terminated or truncated:
                 failure = info["failure"]
                 break

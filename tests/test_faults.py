@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import os
+import re
 import stat
+import subprocess
+import sys
 
 import pytest
 
 from iqlsim.cli import main
-from iqlsim.io import NotARegularFile, write_bytes_atomic
+from iqlsim.errors import UsageError
+from iqlsim.io import NotARegularFile, refuse_special, write_bytes_atomic
 from iqlsim.worlds.world import load_world, safe_name
 
 GRID = "grid: |\n  S...\n  ...G\n"
@@ -54,6 +58,8 @@ def test_an_output_never_replaces_what_is_not_a_regular_file(tmp_path, kind):
     else:
         target.mkdir()
     with pytest.raises(NotARegularFile, match="not a regular file"):
+        refuse_special(target)
+    with pytest.raises(UsageError, match="not a regular file"):
         write_bytes_atomic(target, b"{}")
     mode = os.lstat(target).st_mode
     assert stat.S_ISFIFO(mode) if kind == "fifo" else stat.S_ISDIR(mode)
@@ -68,7 +74,7 @@ def test_a_device_as_an_output_stays_a_device(tmp_path):
         os.mknod(device, stat.S_IFCHR | 0o666, os.makedev(1, 3))
     except PermissionError:
         pytest.skip("making a device node needs root")
-    with pytest.raises(NotARegularFile, match="a device"):
+    with pytest.raises(UsageError, match="a device"):
         write_bytes_atomic(device, b"x")
     assert stat.S_ISCHR(os.lstat(device).st_mode)
 
@@ -88,6 +94,72 @@ def test_the_cli_refuses_a_special_file_in_one_line_and_leaves_it(tmp_path, caps
     assert len(err) == 1 and "plan.png" in err[0] and "not a regular file" in err[0], err
     assert stat.S_ISFIFO(os.lstat(out / "plan.png").st_mode)
     assert not (out / "plan.json").exists()
+
+
+@pytest.mark.parametrize(
+    "command, folder",
+    [
+        (["plan", "--world", "two_walls", "--algo", "shortest", "--quiet"], "plan.json"),
+        (["world", "export", "two_walls", "--format", "ros"], "map.pgm"),
+        (["world", "render", "two_walls"], "x.png"),
+        (["world", "new", "--size", "4x4"], "w.yaml"),
+    ],
+    ids=["plan", "world_export", "world_render", "world_new"],
+)
+def test_an_output_that_is_a_folder_gets_one_fix(tmp_path, capsys, command, folder):
+    out = tmp_path / "out"
+    (out / folder).mkdir(parents=True)
+    where = out if command[0] == "plan" or command[1] == "export" else out / folder
+    assert main([*command, "--out", str(where)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{out / folder}: is a folder" in err[0], err
+    assert re.findall(r"\([^()]*\)", err[0].replace(str(tmp_path), "")) == ["(choose another --out)"], err
+    assert [p.name for p in out.iterdir()] == [folder] and (out / folder).is_dir()
+
+
+def test_a_lost_worker_without_a_description_is_named_by_its_item():
+    from iqlsim.workers import WorkerLost
+
+    message = str(WorkerLost(3, 2, 5, 8))
+    assert "the worker process of item 3 (counting from 0) died 2 times" in message, message
+    assert "after 5 of 8 items had finished" in message and "process item" not in message
+
+
+def test_a_lost_share_of_many_runs_names_a_few_and_counts_the_rest(monkeypatch):
+    import iqlsim.planner.train as train
+    from iqlsim.planner.model import build_model
+    from iqlsim.planner.protocols import protocol_config
+    from iqlsim.workers import WorkerLost
+    from iqlsim.worlds import resolve_world
+
+    def lost(function, items, jobs, on_result=None):
+        raise WorkerLost(0, 2, 0, len(items))
+
+    model = build_model(resolve_world("two_walls"), protocol_config("paper").validate())
+    specs = [train.RunSpec(model, "cql", seed) for seed in range(400)]  # compare --runs 400
+    monkeypatch.setattr(train, "map_in_workers", lost)
+    with pytest.raises(WorkerLost) as caught:
+        train.train_batch(specs, jobs=2)  # 8 shares of 50 runs
+    message = str(caught.value)
+    assert "training cql seed 0, cql seed 8, cql seed 16 and 47 more runs died" in message, message
+    assert message.count("seed") == 3 and len(message) < 400
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_worker_dies_with_its_parent_without_looking_for_libc():
+    # ctypes.util.find_library("c") runs ldconfig: once in every worker as it started.
+    code = (
+        "import ctypes, ctypes.util, threading\n"
+        "ctypes.util.find_library = lambda name: (_ for _ in ()).throw(AssertionError(name))\n"
+        "from iqlsim.workers import die_with_parent\n"
+        "die_with_parent()\n"
+        "signal = ctypes.c_int()\n"
+        "ctypes.CDLL(None).prctl(2, ctypes.byref(signal), 0, 0, 0)  # PR_GET_PDEATHSIG\n"
+        "print(signal.value, threading.active_count())\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["9", "1"]  # SIGKILL with the parent, and no watching thread
 
 
 @pytest.mark.physics

@@ -22,10 +22,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import yaml
 
 from iqlsim.cli import main
 from iqlsim.io import write_files_atomic
-from iqlsim.worlds.inputs import shown
+from iqlsim.worlds.inputs import MAX_DEPTH, InputError, load_json, load_yaml, shown
+from iqlsim.worlds.world import load_world
 
 GRID = "grid: |\n  S...\n  ...G\n"
 BIG = "1" + "0" * 400  # 401 digits: too large for a float, and its repr is 401 characters
@@ -388,11 +390,60 @@ def test_a_ros_resolution_out_of_range_says_so_with_the_range(tmp_path, capsys):
     )
 
 
-def test_a_cell_size_with_an_unsigned_exponent_is_a_number(tmp_path, capsys):
-    path = _world(tmp_path, f"cell_size: 2.5e-1\n{GRID}")  # YAML 1.1 reads it as text
+@pytest.mark.parametrize("value", ["1e-1", "25e-2"])  # no dot: YAML 1.1 reads them as text
+def test_a_cell_size_with_an_exponent_and_no_dot_is_a_number(tmp_path, capsys, value):
+    assert yaml.safe_load(f"cell_size: {value}")["cell_size"] == value  # what the resolver changes
+    path = _world(tmp_path, f"cell_size: {value}\n{GRID}")
     assert main(["world", "validate", str(path)]) == 0
-    path = _world(tmp_path, f"cell_size: 25e-2\n{GRID}")
-    assert main(["world", "validate", str(path)]) == 0
+    assert load_world(path).cell_size_m == float(value)
+
+
+@pytest.mark.parametrize(
+    "tag, col", [("!!python/object:os.system", 7), ("!foo", 7), ("!!python/name:os.system", 7)]
+)
+def test_an_unknown_yaml_tag_is_refused_at_its_place(tmp_path, capsys, tag, col):
+    path = _world(tmp_path, f"cell_size: 0.5\nname: {tag} x\n{GRID}")
+    assert main(["world", "validate", str(path)]) == 2
+    line = _one_line(
+        2, capsys.readouterr().out.strip().splitlines(), f"{path}:2:{col}:", "tags are not allowed here"
+    )
+    assert line.endswith("(remove the tag)") and "syntax" not in line
+
+
+@pytest.mark.parametrize("inside_a_mapping", [False, True])
+def test_yaml_and_json_count_the_same_depth(inside_a_mapping):
+    """MAX_DEPTH counts lists and mappings alike in both (a scalar is no level)."""
+
+    def text(levels: int) -> str:
+        nested = "[" * levels + "1" + "]" * levels
+        return '{"a": ' + nested + "}" if inside_a_mapping else nested
+
+    def accepted(levels: int) -> tuple[bool, bool]:
+        verdicts = []
+        for load in (
+            lambda t: load_yaml(t, "f.yaml", "plan"),
+            lambda t: load_json(t.encode(), "f.json", "plan", "fix"),
+        ):
+            try:
+                load(text(levels))
+                verdicts.append(True)
+            except InputError as exc:
+                assert "nested more than 50 levels deep" in str(exc)
+                verdicts.append(False)
+        return tuple(verdicts)
+
+    most = MAX_DEPTH - int(inside_a_mapping)
+    assert accepted(most) == (True, True) and accepted(most + 1) == (False, False)
+
+
+def test_an_empty_image_is_called_empty(tmp_path, capsys):
+    header = (0).to_bytes(4, "big") + (8).to_bytes(4, "big") + bytes([8, 0, 0, 0, 0])
+    image = tmp_path / "empty.png"
+    image.write_bytes(b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", header) + _chunk(b"IEND", b""))
+    args = ["world", "import", str(image), "--resolution", "0.05", "--out", str(tmp_path / "w.yaml")]
+    assert main(args) == 2
+    line = _one_line(2, capsys.readouterr().err.strip().splitlines(), "0x8 px", "empty")
+    assert "more than" not in line
 
 
 # -- 11: only octile MovingAI maps ------------------------------------------------------------
@@ -476,6 +527,50 @@ def test_a_rename_that_fails_half_way_puts_the_old_set_back(tmp_path, monkeypatc
         write_files_atomic(tmp_path, {"a.txt": b"new a", "b.txt": b"new b", "c.txt": b"new c"})
     assert (tmp_path / "a.txt").read_text() == "old a" and (tmp_path / "c.txt").read_text() == "old c"
     assert not (tmp_path / "b.txt").exists() and _no_temporary_files(tmp_path)
+
+
+def _flaky_replace(monkeypatch, failing_call: int, failure: BaseException) -> None:
+    """``os.replace`` in iqlsim.io raises ``failure`` on its ``failing_call``-th call."""
+    import iqlsim.io as output
+
+    real, calls = os.replace, []
+
+    def replace(src, dst):
+        calls.append(dst)
+        if len(calls) == failing_call:
+            raise failure
+        return real(src, dst)
+
+    monkeypatch.setattr(output.os, "replace", replace)
+
+
+def test_an_interrupt_between_two_renames_leaves_the_old_set_whole(tmp_path, monkeypatch):
+    # SIGTERM arrives as a KeyboardInterrupt (iqlsim.cli), at any point of the renames.
+    old = {"a.txt": b"old a", "b.txt": b"old b"}
+    for name, data in old.items():
+        (tmp_path / name).write_bytes(data)
+    _flaky_replace(monkeypatch, 2, KeyboardInterrupt())
+    with pytest.raises(KeyboardInterrupt):
+        write_files_atomic(tmp_path, {"a.txt": b"new a", "b.txt": b"new b"})
+    assert {name: (tmp_path / name).read_bytes() for name in old} == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(old)  # no .tmp, no .old left
+
+
+def test_without_hard_links_a_failed_rename_still_keeps_every_old_file(tmp_path, monkeypatch):
+    import iqlsim.io as output
+
+    def no_links(*args, **kwargs):  # vfat, SMB: no hard links
+        raise OSError(errno.EPERM, "Operation not permitted")
+
+    old = {"a.txt": b"old a", "b.txt": b"old b"}
+    for name, data in old.items():
+        (tmp_path / name).write_bytes(data)
+    monkeypatch.setattr(output.os, "link", no_links)
+    _flaky_replace(monkeypatch, 2, OSError(errno.EIO, "Input/output error"))
+    with pytest.raises(Exception, match="cannot write .*b.txt: Input/output error"):
+        write_files_atomic(tmp_path, {"a.txt": b"new a", "b.txt": b"new b"})
+    assert {name: (tmp_path / name).read_bytes() for name in old} == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(old)
 
 
 def test_plan_on_a_full_disk_keeps_the_old_plan_and_picture(tmp_path, capsys, full_disk):

@@ -64,7 +64,8 @@ def test_the_docs_list_every_range_as_the_code_declares_it(cls, doc):
 
 def _past(item) -> str:
     bound = field_bound(item)
-    return str(int(bound.high) + 1) if bound.whole else repr(float(bound.high) * 10 + 1)
+    # 10 x high + 1 for high >= 0, and past a negative high too (camera_pitch_deg's is -1)
+    return str(int(bound.high) + 1) if bound.whole else repr(float(bound.high) + 9 * abs(bound.high) + 1)
 
 
 def _option_cases():
@@ -182,7 +183,7 @@ def test_a_plan_longer_than_its_world_allows_is_refused_in_one_line(tmp_path, ca
     _refused(capsys, out, "4,013 waypoints, more than a plan on world 'two_walls' can have (382")
 
 
-def test_a_path_of_any_origin_may_visit_each_cell_once_per_heading():
+def test_a_grid_plan_may_visit_each_cell_once_or_once_per_heading():
     from iqlsim.sim.errors import SimError
     from iqlsim.sim.runner import check_waypoint_count
     from iqlsim.worlds import resolve_world
@@ -193,6 +194,36 @@ def test_a_path_of_any_origin_may_visit_each_cell_once_per_heading():
     for count, state in ((383, "cell"), (9 * 382 + 1, "cell_heading")):
         with pytest.raises(SimError, match="more than a plan"):
             check_waypoint_count(world, count, "p", state)
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 45.0, 90.0, -0.5])
+def test_a_camera_pitch_at_or_above_the_horizon_is_refused(pitch_deg):
+    with pytest.raises(SimError, match=r"--camera-pitch-deg .*: must be in \[-90, -1\]"):
+        dataclasses.replace(SimConfig(), camera_pitch_deg=pitch_deg).validate()
+
+
+@pytest.mark.parametrize("pitch_deg", [-90.0, -35.0, -1.0])
+def test_every_camera_pitch_in_range_puts_the_camera_above_the_floor(pitch_deg):
+    from iqlsim.sim.render import perspective_camera
+    from iqlsim.sim.scene import connect
+
+    config = dataclasses.replace(SimConfig(), camera_pitch_deg=pitch_deg).validate()
+    client = connect()
+    try:
+        camera = perspective_camera(client, config, (1.0, 1.0, 0.3), 320, np.array([[0.5, 0.5], [5.0, 3.0]]))
+    finally:
+        client.disconnect()
+    view = np.asarray(camera.view).reshape(4, 4).T  # world to camera: the eye is -R^T t
+    eye = -view[:3, :3].T @ view[:3, 3]
+    assert eye[2] > 0.01
+
+
+def test_the_stop_speed_range_says_what_validate_checks():
+    # It once said "at most the fastest --max-speed-mps", a pair validate() never checked: a stop
+    # speed above a slow robot's top speed is allowed (the goal counts on arrival), and said so.
+    why = SimConfig.field_range("stop_speed_mps").why
+    assert "20 m/s" in why and "on arrival" in why, why
+    dataclasses.replace(SimConfig(), max_speed_mps=0.01, stop_speed_mps=0.02).validate()
 
 
 def test_the_automatic_time_limit_never_exceeds_a_day():
@@ -210,6 +241,94 @@ def _shortest_run():
     world = resolve_world("two_walls")
     result = plan(robot_world(world, SimConfig()), "shortest", 0, PlannerConfig())
     return world, np.array([world.cell_centre_m(x, y) for x, y in result.waypoints])
+
+
+def _resampled(points: np.ndarray, spacing_m: float) -> np.ndarray:
+    """The same polyline sampled every ``spacing_m`` (as a planner of that resolution gives it)."""
+    parts = [points[:1]]
+    for a, b in zip(points[:-1], points[1:]):
+        steps = max(1, round(float(np.hypot(*(b - a))) / spacing_m))
+        parts.append(a + np.linspace(0, 1, steps + 1)[1:, None] * (b - a))
+    return np.vstack(parts)
+
+
+def _csv(path: Path, points: np.ndarray) -> Path:
+    path.write_text("x,y\n" + "".join(f"{x!r},{y!r}\n" for x, y in points.tolist()), encoding="utf-8")
+    return path
+
+
+def _back_and_forth(world, turns: int) -> np.ndarray:
+    start, goal = world.cell_centre_m(*world.start), world.cell_centre_m(*world.goal)
+    return np.array([start, goal] * turns)
+
+
+def test_a_metric_path_is_bounded_by_its_length_not_its_number_of_poses():
+    from iqlsim.sim.path_file import MAX_POSES
+    from iqlsim.sim.runner import check_path_length
+
+    world, points = _shortest_run()  # 382 free cells of 0.5 m: at most 9 x 382 diagonals, 2,431 m
+    for spacing_m in (0.005, 0.001, 0.0001):  # 1,688, 8,450 and 84,498 poses: the same 8.45 m
+        check_path_length(world, _resampled(points, spacing_m), "p")
+    long = _back_and_forth(world, 300)  # 600 poses, far fewer than 9 x 382, but 3.6 km
+    with pytest.raises(
+        SimError, match=r"p: a path of [\d,.]+ m, longer than a plan on world 'two_walls' can be \(2,431"
+    ):
+        check_path_length(world, long, "p")
+    with pytest.raises(SimError, match="1,000,001 points, more than a path may have"):
+        check_path_length(world, np.zeros((MAX_POSES + 1, 2)) + 1.0, "p")
+
+
+@pytest.mark.physics
+def test_a_dense_path_from_another_planner_drives(tmp_path, capsys):
+    world, points = _shortest_run()
+    # 1 mm: 8,450 poses, more than 9 x 382 cells, which was once the limit on a path's poses
+    dense = _csv(tmp_path / "dense.csv", _resampled(points, 0.001))
+    out = tmp_path / "out"
+    assert main(["simulate", "--world", "two_walls", "--path", str(dense), "--out", str(out)]) == 0, (
+        capsys.readouterr()
+    )
+    document = json.loads((out / "sim.json").read_text())
+    assert document["reached_goal"] and document["path"]["poses"] == 8_450
+
+
+def test_a_path_longer_than_its_world_allows_is_refused_before_any_training(tmp_path, capsys, monkeypatch):
+    import iqlsim.commands.compare as compare
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("trained before the path was checked")
+
+    monkeypatch.setattr(compare, "plan_many", no_training)
+    world, _ = _shortest_run()
+    long = _csv(tmp_path / "long.csv", _back_and_forth(world, 300))
+    says = "long.csv: a path of", "m, longer than a plan on world 'two_walls' can be"
+    for command in (
+        ["simulate", "--world", "two_walls", "--path", str(long)],
+        ["compare", "--world", "two_walls", "--runs", "1", "--simulate", "--path", str(long), "--quiet"],
+    ):
+        out = tmp_path / "out"
+        assert main([*command, "--out", str(out)]) == 2
+        _refused(capsys, out, *says)
+
+
+def test_a_path_file_is_refused_by_its_pose_count_or_yaml_size_before_it_is_all_read(tmp_path, monkeypatch):
+    import iqlsim.sim.path_file as path_file
+    from iqlsim.worlds import resolve_world
+
+    world = resolve_world("two_walls")
+    monkeypatch.setattr(path_file, "MAX_POSES", 100)
+    points = np.full((101, 2), 1.25)
+    with pytest.raises(SimError, match="more than 100 points, more than a path may have"):
+        path_file.read_path(_csv(tmp_path / "many.csv", points), world)
+    assert len(path_file.read_path(_csv(tmp_path / "enough.csv", points[:100]), world).waypoints_m) == 100
+    # A nav_path past its size is refused unparsed (PyYAML would take minutes over it).
+    pose = "- pose:\n    position: {x: 1.25, y: 1.25}\n"
+    (tmp_path / "big.yaml").write_text("header: {frame_id: grid}\nposes:\n" + pose * 70_000, encoding="utf-8")
+    started = time.monotonic()
+    with pytest.raises(
+        SimError, match=r"big.yaml: a nav_path of [\d.]+ MB, more than the 2 MB .* give the path as a CSV"
+    ):
+        path_file.read_path(tmp_path / "big.yaml", world)
+    assert time.monotonic() - started < 5
 
 
 @pytest.mark.physics

@@ -614,3 +614,37 @@ def test_report_redraws_the_figures_of_a_compare_byte_for_byte(tmp_path):
             assert (again / f"{stem}{suffix}").read_bytes() == (first / f"{stem}{suffix}").read_bytes(), (
                 stem + suffix
             )
+
+
+def test_report_draws_each_robots_driven_paths_on_the_cells_that_robot_drove_on(monkeypatch, tmp_path):
+    import matplotlib.pyplot as plt
+
+    import iqlsim.commands.report as report_command
+
+    drawn = []
+
+    def record(world, group, title):
+        drawn.append((title.rsplit("robot ", 1)[1], world.cell_size_m))
+        return plt.figure()
+
+    monkeypatch.setattr(report_command, "driven_paths_figure", record)
+    monkeypatch.setattr(report_command, "encode_figure", lambda figure: (plt.close(figure), (b"", b""))[1])
+    physics = {"reached_goal": True, "failure": None, "driven_path_m": [[0.5, 0.5], [1.0, 1.0]]}
+    runs = [
+        {
+            "world": "two_walls",
+            "algo": "cql",
+            "state": "cell",
+            "seed": 0,
+            "protocol": "settled",
+            "world_file": "worlds/two_walls.yaml",
+            "cell_size_m": 0.5,
+            "physics": {"burger": physics, "husky": physics},
+        }
+    ]
+    robots = [
+        {"name": "burger", "cell_size_m": {"two_walls": 0.5}},
+        {"name": "husky", "cell_size_m": {"two_walls": 1.6}},  # --cell-size fit: cells of its own
+    ]
+    report_command._pictures(runs, ["two_walls"], ["cell"], ["cql"], ["settled"], robots, tmp_path)
+    assert drawn == [("burger", 0.5), ("husky", 1.6)]

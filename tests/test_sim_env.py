@@ -14,6 +14,7 @@ import iqlsim  # noqa: F401  (registers the env ids)
 from iqlsim.envs import DIFFDRIVE_ENV_ID
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
+from iqlsim.sim.robots import robot_names
 from iqlsim.sim.runner import simulate
 
 pytestmark = pytest.mark.physics
@@ -165,19 +166,6 @@ def test_the_runner_is_the_env_driven_by_the_pd_policy_bit_for_bit():
     assert run.result.reached_goal == info["reached_goal"]
 
 
-def _episode(env: DiffDriveEnv, act) -> tuple[list[np.ndarray], dict]:
-    rng = np.random.default_rng(0)
-    policy = PDPolicy(env.config)
-    observation, info = env.reset(seed=0)
-    seen = [observation]
-    for _ in range(100_000):
-        observation, _, terminated, truncated, info = env.step(act(rng, policy, observation))
-        seen.append(observation)
-        if terminated or truncated:
-            return seen, info
-    raise AssertionError("the env never ended the episode")
-
-
 def test_every_observation_bound_is_finite_and_physical():
     env = gymnasium.make(DIFFDRIVE_ENV_ID, world="two_walls")
     try:
@@ -211,17 +199,76 @@ EPISODES = {
 }
 
 
-@pytest.mark.parametrize("name", list(EPISODES))
-def test_the_observation_stays_in_its_space_whatever_the_robot_does(name):
-    changes, act, failure = EPISODES[name]
-    env = DiffDriveEnv(config=dataclasses.replace(SimConfig(), **changes))
+def _measured_episode(env: DiffDriveEnv, act) -> tuple[list, dict]:
+    """(observation, unclipped observation, info) of every step of an episode, and its last info."""
+    rng = np.random.default_rng(0)
+    policy = PDPolicy(env.config)
+    observation, info = env.reset(seed=0)
+    steps = [(observation, env.unclipped_observation, info)]
+    for _ in range(100_000):
+        observation, _, terminated, truncated, info = env.step(act(rng, policy, observation))
+        steps.append((observation, env.unclipped_observation, info))
+        if terminated or truncated:
+            return steps, info
+    raise AssertionError("the env never ended the episode")
+
+
+@pytest.mark.parametrize("robot", robot_names())
+def test_the_pd_follower_never_reaches_the_observation_bounds(robot):
+    # The bounds are a sensor's full-scale range: the follower's own driving stays within them,
+    # so the clip never changes what the PD policy, the trace or the metrics read.
+    from iqlsim.envs import make_diffdrive
+    from iqlsim.sim.fit import scaled
+    from iqlsim.sim.robots import resolve_robot
+    from iqlsim.worlds import resolve_world
+
+    config = resolve_robot(robot).config()
+    env = make_diffdrive(world=scaled(resolve_world("two_walls"), "fit", config), config=config)
     try:
-        seen, info = _episode(env, act)
-        assert info["failure"] == failure
-        outside = [i for i, observation in enumerate(seen) if not env.observation_space.contains(observation)]
-        assert outside == []
+        steps, info = _measured_episode(env, lambda rng, pd, o: pd(o))
+        assert info["reached_goal"], info
+        outside = [
+            i for i, (_, unclipped, _) in enumerate(steps) if not env.observation_space.contains(unclipped)
+        ]
+        assert outside == [] and not any(step_info["observation_clipped"] for _, _, step_info in steps)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("name", list(EPISODES))
+def test_an_observation_is_clipped_to_its_space_only_when_flagged(name):
+    changes, act, failure = EPISODES[name]
+    env = DiffDriveEnv(config=dataclasses.replace(SimConfig(), **changes))
+    space = env.observation_space
+    try:
+        steps, info = _measured_episode(env, act)
+        assert info["failure"] == failure
+        for observation, unclipped, step_info in steps:
+            assert space.contains(observation)
+            assert step_info["observation_clipped"] == (not space.contains(unclipped))
+            assert np.array_equal(observation, np.clip(unclipped, space.low, space.high))
+        clipped = sum(step_info["observation_clipped"] for _, _, step_info in steps)
+        # Extreme torques spin a wheel up to pybullet's cap of 100 rad/s, past 5x the Burger's
+        # top wheel speed (and a robot pushed through the wall leaves the grid); the PD follower
+        # stays within the bounds.
+        assert (clipped > 0) == (not name.startswith("pd_")), clipped
+    finally:
+        env.close()
+
+
+def test_the_runner_records_the_measurement_not_the_clipped_observation(monkeypatch):
+    import iqlsim.sim.diffdrive_env as diffdrive_env
+
+    env = DiffDriveEnv(world="two_walls")
+    env.close()
+    config = dataclasses.replace(SimConfig(), collision_policy="continue", time_limit_s=10.0)
+    measured = simulate(env.world, env.waypoints_m, config)
+    monkeypatch.setattr(diffdrive_env, "SPEED_RANGE", 0.5)  # bounds the follower's speeds reach
+    narrow = simulate(env.world, env.waypoints_m, config)
+    assert np.abs(narrow.trace.v).max() > 0.5 * config.max_speed_mps
+    for column in ("x", "y", "v", "omega", "wheel_speed_left", "wheel_speed_right"):
+        assert np.array_equal(getattr(narrow.trace, column), getattr(measured.trace, column)), column
+    assert narrow.result.to_dict() == measured.result.to_dict()
 
 
 def test_waypoints_off_the_grid_are_refused():

@@ -391,3 +391,14 @@ def test_a_protocol_with_options_is_refused_in_a_sweep_file(tmp_path, capsys):
     spec = _spec(tmp_path, "maps: [tiny.yaml]\nprotocols: [paper+epsilon=0.3]\n")
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "set options under 'planner:'" in capsys.readouterr().err
+
+
+def test_a_run_that_hits_the_wall_clock_limit_is_a_failed_run_not_a_result(tmp_path, monkeypatch):
+    import iqlsim.physics
+    from iqlsim.sweep.task import attempt
+
+    tasks = expand(load_spec(_spec(tmp_path, WITH_PHYSICS)))
+    monkeypatch.setattr(iqlsim.physics, "simulate_run", lambda *a, **k: {"failure": "wall_clock"})
+    outcome = attempt(tasks[0])
+    assert outcome.record is None and "WallClockExceeded" in outcome.error
+    assert "--retry-failed" in outcome.error  # so that the store holds it as failed, to run again

@@ -9,10 +9,12 @@ wherever it is given, as one :class:`InputError` line naming the file, the place
   without waiting for a writer), and a file larger than its format can be is refused by its
   size before a byte is read;
 - YAML has no anchors or aliases (none of the formats needs them, and a few hundred bytes of
-  them expand to gigabytes), no nesting deeper than :data:`MAX_DEPTH`, no integer of more than
-  :data:`MAX_INT_DIGITS` digits, and reads ``1e-5`` and ``1.0e300`` as numbers (YAML 1.2; YAML
-  1.1 wants a sign in the exponent and reads them as text);
-- JSON has the same bounds on depth and integers;
+  them expand to gigabytes), no tags but those of YAML's own types (``!!str``, ``!!binary``;
+  ``!!python/object:...`` and ``!foo`` are refused at their place), no nesting deeper than
+  :data:`MAX_DEPTH`, no integer of more than :data:`MAX_INT_DIGITS` digits, and reads ``1e-5``,
+  ``25e-2`` and ``1.0e300`` as numbers (YAML 1.2; YAML 1.1 takes an exponent only in a number
+  with a dot and a signed exponent, such as ``2.5e-1``, and reads those three as text);
+- JSON has the same bounds on depth (counted the same way) and integers;
 - an image's width and height are read from its header, and a decompression bomb (a small file
   declaring a huge image) is refused before it is decoded.
 
@@ -34,7 +36,9 @@ from typing import Any
 import yaml
 
 MAX_DEPTH = 50
-"""Deepest nesting of lists and mappings any input format needs (a nav_path pose is 5 deep)."""
+"""Deepest nesting of lists and mappings any input format needs (a nav_path pose is 5 deep):
+the outermost list or mapping is level 1, each one inside it a level more, and a scalar adds
+none, in YAML and JSON alike (``[[1]]`` is 2 deep)."""
 MAX_INT_DIGITS = 20
 """Longest integer any input holds (a 64-bit seed has 20 digits); longer ones are refused, so
 that no reader meets Python's int-to-float overflow or its 4300-digit conversion limit."""
@@ -240,7 +244,17 @@ class _Loader(yaml.SafeLoader):
                 f"anchors and aliases are not allowed in {self.what} files",
                 "write the value out instead of &name and *name",
             )
-        self.depth += 1
+        tag = getattr(event, "tag", None)  # None or "!" unless the file writes one
+        if tag not in (None, "!") and tag not in self.yaml_constructors:
+            # SafeLoader would call it a syntax error ("could not determine a constructor").
+            yaml_own = "tag:yaml.org,2002:"  # what the parser makes of '!!'
+            written = "!!" + tag.removeprefix(yaml_own) if tag.startswith(yaml_own) else tag
+            raise self.refuse(
+                event.start_mark, f"tags are not allowed here: {shown(written, 60)}", "remove the tag"
+            )
+        # Only lists and mappings are levels (MAX_DEPTH), as load_json counts them.
+        level = int(isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)))
+        self.depth += level
         if self.depth > MAX_DEPTH:
             raise self.refuse(
                 event.start_mark,
@@ -250,7 +264,7 @@ class _Loader(yaml.SafeLoader):
         try:
             return super().compose_node(parent, index)
         finally:
-            self.depth -= 1
+            self.depth -= level
 
     def construct_yaml_int(self, node):
         digits = len(node.value.lstrip("+-").replace("_", ""))
@@ -446,7 +460,11 @@ def read_image(path: str | Path, what: str = "image", max_pixels: int = MAX_IMAG
             source, "not an image whose size can be read from its header", "give a PNG or PGM image"
         )
     width, height = size
-    if width * height > max_pixels or width == 0 or height == 0:
+    if width == 0 or height == 0:
+        raise InputError(
+            source, f"the image is {width}x{height} px: it is empty", "give an image with pixels in it"
+        )
+    if width * height > max_pixels:
         side = int(max_pixels**0.5)
         raise InputError(
             source,

@@ -33,6 +33,13 @@ EXPORT_FREE_THRESH = 0.25
 FREE_PIXEL, OCCUPIED_PIXEL = 254, 0
 MAX_MAP_YAML_BYTES = 64 * 1024
 """A map_server map.yaml is a few lines; a larger one is refused unread."""
+MAX_ORIGIN_M = 1e7
+"""Farthest a map's origin may lie from its frame's zero in x or y: 10,000 km, so a UTM map
+(northings up to 10,000 km) imports; farther is no place on Earth, and its waypoints would
+come out as absurd numbers (1e308 once did)."""
+MAX_ORIGIN_YAW_RAD = 4 * math.pi
+"""Largest origin yaw either way: two turns, any heading written plainly (a larger yaw is the
+same heading, and its cosine and sine lose their digits)."""
 _EDGE_EPS = 1e-9
 """Cells a position lies in are found by floor(); this keeps (-1.5 - -2.85) / 0.05 = 26.999...
 from landing one cell short of a position that is exactly on a cell edge."""
@@ -135,6 +142,16 @@ def read_ros_map(path: str | Path) -> RosMap:
             f"'origin' must be [x, y, yaw] numbers, got {shown(origin)}",
             "write e.g. 'origin: [0.0, 0.0, 0.0]'",
         )
+    else:
+        limits = (("x", MAX_ORIGIN_M, "m"), ("y", MAX_ORIGIN_M, "m"), ("yaw", MAX_ORIGIN_YAW_RAD, "rad"))
+        for (name, most, unit), value in zip(limits, origin):
+            if abs(value) > most:
+                bad(
+                    "origin",
+                    f"'origin' {name} {value:g} {unit} is out of range: at most {most:g} {unit} either way",
+                    "write the bottom-left pixel's pose in the map frame, in metres and radians",
+                )
+                break
     negate = data.get("negate", 0)
     if negate not in (0, 1) or not isinstance(negate, (int, bool)):
         bad("negate", f"'negate' must be 0 or 1, got {shown(negate)}", "write 'negate: 0' (dark is occupied)")

@@ -238,8 +238,10 @@ class _Parser:
                 self.add(line, col, f"duplicate key {shown(key, 40)}", "give each key once")
             else:
                 nodes[key] = value_node
-        # Only keys written in this mapping count: a YAML merge key ('<<') can bring values that
-        # have no node here, and every check below reports the place of a node.
+        # Only the known keys go on, each with the node every check below reports the place of
+        # (the unknown ones, '<<' among them, were reported above: the loader has no merge keys).
+        # A known key's text tagged to another type ('!!binary name:') has no value of that
+        # name in ``data`` and is left out.
         data = {key: data[key] for key in nodes if key in data}
         return self._build(data, nodes)
 

@@ -275,7 +275,8 @@ def _robots(args: argparse.Namespace, worlds: list[World]) -> list[_Robot]:
 
 
 def _paths(args: argparse.Namespace, worlds: list[World]) -> list[dict]:
-    """``--path`` files, read and checked against the one world (their physics comes later)."""
+    """``--path`` files, read and checked against the one world, their length too (their physics
+    comes later, after the training)."""
     if not args.path:
         return []
     if not args.simulate:
@@ -285,9 +286,12 @@ def _paths(args: argparse.Namespace, worlds: list[World]) -> list[dict]:
     labels = [Path(file).stem for file in args.path]
     if len(set(labels)) != len(labels):
         raise UsageError("--path: two files have the same name; give each path its own file name")
+    from iqlsim.sim.runner import check_path_length
+
     paths = []
     for file, label in zip(args.path, labels):
         driven = read_path(file, worlds[0])
+        check_path_length(worlds[0], driven.waypoints_m, str(file))  # before any training
         paths.append(
             {"label": label, "world": worlds[0].name, "path": driven.provenance(), "_points": driven}
         )

@@ -92,13 +92,19 @@ def _description(run: dict) -> str:
     return ""
 
 
-def _drive_world(run: dict):
-    """The world ``run`` was driven on, for drawing its driven paths: its world file (a bundled
-    one by name, any other only if it is there to read) at the run's cell size; None if it
-    cannot be read (the picture is then linked as it is, if it is in ``--out``)."""
+def _drive_world(run: dict, robot: dict):
+    """The world ``run`` was driven on by ``robot`` (a results file's robot entry), for drawing
+    its driven paths: its world file (a bundled one by name, any other only if it is there to
+    read and still holds a world of that name) at the cell size that robot drove on (each robot
+    of ``--cell-size fit`` has its own), else the run's; None if it cannot be read (the picture
+    is then linked as it is, if it is in ``--out``)."""
     from iqlsim.worlds.world import WorldError, bundled_world_names, load_world, resolve_world
 
-    source, cell_size = run.get("world_file"), run.get("cell_size_m")
+    source = run.get("world_file")
+    sizes = robot.get("cell_size_m")
+    cell_size = sizes.get(run["world"]) if isinstance(sizes, dict) else None
+    if cell_size is None:
+        cell_size = run.get("cell_size_m")
     if not isinstance(source, str):
         return None
     try:
@@ -109,6 +115,8 @@ def _drive_world(run: dict):
         else:
             return None
     except (WorldError, OSError):
+        return None
+    if world.name != run["world"]:
         return None
     if isinstance(cell_size, (int, float)) and not isinstance(cell_size, bool) and cell_size > 0:
         world = dataclasses.replace(world, cell_size_m=float(cell_size))
@@ -138,7 +146,7 @@ def _pictures(runs, worlds, states, algos, protocols, robots, out: Path):
                         continue
                     picture = f"driven_paths_{tag}{world}_{state}.png"
                     title = driven_paths_title(world, state, name, protocol if several else None)
-                    drawn_on = _drive_world(group[0])
+                    drawn_on = _drive_world(group[0], robot)
                     if drawn_on is not None:
                         pictures[picture] = encode_figure(driven_paths_figure(drawn_on, group, title))
                     if picture in pictures or (out / picture).is_file():

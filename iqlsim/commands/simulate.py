@@ -29,6 +29,7 @@ from iqlsim.sim.plan_file import Plan, read_plan
 from iqlsim.sim.robots import DEFAULT_ROBOT, resolve_robot, robot_names
 from iqlsim.worlds import World, bundled_world_names, resolve_world
 from iqlsim.worlds.frames import world_frame
+from iqlsim.worlds.inputs import shown
 from iqlsim.worlds.world import portable_source
 
 OUTPUT_FILES = (
@@ -142,13 +143,15 @@ def _cell_size(text: str) -> float | str:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected metres (a number > 0) or '{FIT}', got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected metres (a number > 0) or '{FIT}', got {shown(text)}"
+        ) from None
     from iqlsim.worlds.world import CELL_SIZE_RANGE_M
 
     low, high = CELL_SIZE_RANGE_M  # what a world file may say (a millimetre to a kilometre)
     if not (math.isfinite(value) and low <= value <= high):
         raise argparse.ArgumentTypeError(
-            f"a cell size must be {low:g} to {high:g} m (or '{FIT}'), got {text!r}"
+            f"a cell size must be {low:g} to {high:g} m (or '{FIT}'), got {shown(text)}"
         )
     return value
 
@@ -345,13 +348,13 @@ def run_simulate(args: argparse.Namespace) -> int:
         _robot_from_plan(args, record)
     if args.world is None:
         _world_from_plan(args, record)
-    from iqlsim.sim.runner import check_waypoint_count
+    from iqlsim.sim.runner import check_path_length, check_waypoint_count
 
     config, world = robot_and_world(args)
     config.check_world(world)
-    if args.path is not None:
+    if args.path is not None:  # metres at its planner's spacing: bounded by its length
         plan = read_path(args.path, world)
-        check_waypoint_count(world, len(plan.waypoints_m), str(args.path))
+        check_path_length(world, plan.waypoints_m, str(args.path))
     else:
         plan = read_plan(args.plan, world)
         check_waypoint_count(world, len(plan.waypoints), str(args.plan), plan.state)

@@ -126,22 +126,16 @@ def _print_first_problem(exc: WorldError, action: str) -> None:
 
 
 def _write_files(out_dir: Path, files: dict[str, bytes]) -> list[Path]:
-    try:  # one set, renamed in the order given: an image before the yaml naming it
-        return write_files_atomic(out_dir, files)
-    except OSError as exc:
-        raise UsageError(
-            f"cannot write {exc.filename}: {exc.strerror or exc} (choose another --out)"
-        ) from None
+    # One set, renamed in the order given: an image before the yaml naming it. A file that
+    # cannot be written is already one UsageError line with its fix (iqlsim.io).
+    return write_files_atomic(out_dir, files)
 
 
 def _write_world(out: str, world: World) -> World:
     """Write ``world`` as a world file, read back through the loader so it surely validates."""
     text = world.to_yaml()
     checked = parse_world(text, out)
-    try:
-        write_text_atomic(out, text)
-    except OSError as exc:
-        raise UsageError(f"cannot write {out}: {exc.strerror or exc} (choose another --out)") from None
+    write_text_atomic(out, text)
     return checked
 
 
@@ -206,10 +200,7 @@ def run_render(args: argparse.Namespace) -> int:
     # Eq. 2's U is a gain over a distance in cells (PlannerConfig.field_attraction, field_repulsion).
     label = FIELD_LABEL if field is not None else ()
     image = render_world(world, cell_px=cell_px, field=field, grid_lines=not args.no_grid, field_label=label)
-    try:
-        write_png_atomic(args.out, image)
-    except OSError as exc:
-        raise UsageError(f"cannot write {args.out}: {exc.strerror or exc} (choose another --out)") from None
+    write_png_atomic(args.out, image)
     print(f"wrote {args.out}: {image.shape[1]}x{image.shape[0]} px, {cell_px} px a cell")
     return 0
 
@@ -361,10 +352,7 @@ def run_scenarios(args: argparse.Namespace) -> int:
     except WorldError as exc:
         _print_first_problem(exc, "scenarios")
         return 2
-    try:
-        write_text_atomic(args.out, scenario_text(scenarios))
-    except OSError as exc:
-        raise UsageError(f"cannot write {args.out}: {exc.strerror or exc} (choose another --out)") from None
+    write_text_atomic(args.out, scenario_text(scenarios))
     shortest, longest = scenarios[0].optimal_length, scenarios[-1].optimal_length
     print(
         f"wrote {args.out}: {len(scenarios)} problems on {scenarios[0].map_name} "

@@ -44,7 +44,20 @@ def run_task(task: RunTask) -> dict[str, Any]:
     record = {"key": task.key, "family": task.family, "problem": task.problem, **task.extra, **result}
     if task.drives:
         record["physics"] = {robot.robot: simulate_run(drive, result, robot) for robot, drive in task.drives}
+        slow = [name for name, physics in record["physics"].items() if physics.get("failure") == "wall_clock"]
+        if slow:
+            # A machine limit, not a result: the run is stored as failed, so that '--resume
+            # --retry-failed' runs it again (its key leaves the limit out).
+            raise WallClockExceeded(
+                f"the physics run for {', '.join(slow)} hit the wall-clock limit "
+                f"({task.drives[0][0].wall_clock_limit_s:g} s of real time): a limit of the machine, not a "
+                "result ('--resume --retry-failed' runs it again, on a machine less loaded)"
+            )
     return record
+
+
+class WallClockExceeded(RuntimeError):
+    """A run's physics hit ``wall_clock_limit_s``: the run failed, it has no result."""
 
 
 def attempt(task: RunTask, runner: Callable[[RunTask], dict[str, Any]] = run_task) -> Outcome:
