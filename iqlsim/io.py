@@ -14,6 +14,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from iqlsim.worlds.inputs import file_kind
+
 
 def check_out_dir(out: str | Path) -> Path:
     """``out`` as a folder that outputs can go to; refused before any work if it is a file."""
@@ -52,14 +54,7 @@ def refuse_special(path: Path) -> None:
         return
     if stat.S_ISREG(mode) or stat.S_ISLNK(mode):
         return
-    kinds = (
-        (stat.S_ISDIR, "a folder"),
-        (stat.S_ISCHR, "a device"),
-        (stat.S_ISBLK, "a device"),
-        (stat.S_ISFIFO, "a pipe"),
-        (stat.S_ISSOCK, "a socket"),
-    )
-    kind = next((name for test, name in kinds if test(mode)), "not a regular file")
+    kind = file_kind(mode)
     # No fix in the message: whoever reports it adds one (write_files_atomic: _write_failed).
     raise NotARegularFile(errno.EEXIST, f"is {kind}, not a regular file: refusing to replace it", str(path))
 

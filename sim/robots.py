@@ -23,7 +23,7 @@ import yaml
 
 from iqlsim.sim.config import SimConfig, number_problem
 from iqlsim.sim.errors import SimError
-from iqlsim.worlds.inputs import InputError, compose_yaml, decode_text, read_bytes
+from iqlsim.worlds.inputs import InputError, compose_yaml, read_text
 
 #: SimConfig fields a robot file may set: the body, the drive, its limits and its speed loop.
 ROBOT_FIELDS = (
@@ -108,15 +108,12 @@ def resolve_robot(spec: str) -> Robot:
 def load_robot(path: str) -> Robot:
     """Read and check a robot file; raises :class:`RobotError`."""
     try:
-        text = decode_text(
-            read_bytes(
-                path,
-                "robot",
-                _MAX_BYTES,
-                missing="check the path, or name a bundled robot",
-                too_big="a robot file is a short YAML mapping",
-            ),
+        text = read_text(
             path,
+            "robot",
+            _MAX_BYTES,
+            missing="check the path, or name a bundled robot",
+            too_big="a robot file is a short YAML mapping",
         )
     except InputError as exc:
         raise RobotError(str(exc)) from None

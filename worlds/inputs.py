@@ -115,7 +115,8 @@ def shown(value: Any, limit: int = SHOWN_CHARS) -> str:
 
 
 # -- reading a file -------------------------------------------------------------------------
-def _kind(mode: int) -> str:
+def file_kind(mode: int) -> str:
+    """What a ``st_mode`` that is not a regular file's is, in words ('a folder', 'a pipe', ...)."""
     kinds = (
         (stat.S_ISDIR, "a folder"),
         (stat.S_ISCHR, "a device"),
@@ -157,7 +158,7 @@ def read_bytes(
     try:
         info = os.stat(path)
         if not stat.S_ISREG(info.st_mode):
-            kind = _kind(info.st_mode)
+            kind = file_kind(info.st_mode)
             raise refuse(f"is {kind}, not a {what} file", f"give a {what} file")
         if info.st_size > max_bytes:
             raise too_large(_size(info.st_size))
@@ -173,7 +174,7 @@ def read_bytes(
         raise refuse("cannot read: the path holds a NUL character", "check the path") from None
     try:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise refuse(f"is {_kind(os.fstat(fd).st_mode)}, not a {what} file", f"give a {what} file")
+            raise refuse(f"is {file_kind(os.fstat(fd).st_mode)}, not a {what} file", f"give a {what} file")
         chunks, total = [], 0
         while total <= max_bytes:
             chunk = os.read(fd, min(1 << 20, max_bytes + 1 - total))
@@ -207,9 +208,15 @@ def decode_text(data: bytes, path: str) -> str:
         ) from None
 
 
-def read_text(path: str | Path, what: str, max_bytes: int, missing: str = "check the path") -> str:
-    """:func:`read_bytes` decoded as UTF-8."""
-    return decode_text(read_bytes(path, what, max_bytes, missing), str(path))
+def read_text(
+    path: str | Path,
+    what: str,
+    max_bytes: int,
+    missing: str = "check the path",
+    too_big: str = "is this the right file?",
+) -> str:
+    """:func:`read_bytes` decoded as UTF-8 (:func:`decode_text`)."""
+    return decode_text(read_bytes(path, what, max_bytes, missing, too_big), str(path))
 
 
 def ascii_int(text: str, max_digits: int = MAX_INT_DIGITS) -> int | None:

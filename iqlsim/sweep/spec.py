@@ -43,7 +43,7 @@ from iqlsim.sim.robots import RobotError, resolve_robot
 from iqlsim.worlds import World, WorldError, resolve_world
 from iqlsim.worlds.cspace import RobotSize
 from iqlsim.worlds.frames import world_frame
-from iqlsim.worlds.inputs import InputError, compose_yaml, decode_text, read_bytes
+from iqlsim.worlds.inputs import InputError, compose_yaml, read_text
 from iqlsim.worlds.world import portable_source
 
 MAX_BYTES = 256 * 1024
@@ -162,15 +162,12 @@ def load_spec(path: str | Path) -> SweepSpec:
     """Read and check a sweep file; raises :class:`SweepError`."""
     path = str(path)
     try:
-        text = decode_text(
-            read_bytes(
-                path,
-                "sweep",
-                MAX_BYTES,
-                missing="check the path; docs/sweeps.md shows one",
-                too_big="a sweep file is a short YAML mapping",
-            ),
+        text = read_text(
             path,
+            "sweep",
+            MAX_BYTES,
+            missing="check the path; docs/sweeps.md shows one",
+            too_big="a sweep file is a short YAML mapping",
         )
     except InputError as exc:
         raise SweepError(str(exc)) from None
