@@ -9,7 +9,7 @@ drawn from --world-seed, start and goal in opposite corners), and the depot ROS 
 0.15 m a cell as the shared-maps tests do. Budgets (max_steps, max_episodes) are derived from
 each map (planner/budget.py), as by default.
 
-Learners: CQL and NNQL under the default ``settled`` protocol (they converge there), and all
+Learners: CQL and NNQL under the early-stop ``settled`` protocol (they converge there), and all
 four (CQL, SARSA, NNQL, IQL) under ``paper`` (SARSA and IQL never converge under ``settled``, by
 design: docs/planner.md). Each of --seeds training seeds is trained alone in this process
 (``planner.train.train_batch`` on one ``RunSpec``, the initial Q-table included, the model built

@@ -1,6 +1,6 @@
 """The robustness matrix: Table 1 under every protocol, both state models, timed.
 
-    python benchmarks/bench_matrix.py [--runs 30] [--protocols settled,paper,factorial,constant] [--jobs 2]
+    python benchmarks/bench_matrix.py [--runs 30] [--protocols anneal,settled,paper,factorial,constant] [--jobs 2]
 
 Trains 2 worlds x 4 planners x --runs runs x 2 state models under each protocol (the full matrix
 of issue 7: 4 x 2 x 4 x 30 x 2 = 1920 runs), as ``iqlsim compare --protocols ... --state
@@ -28,7 +28,7 @@ WORLDS = ("two_walls", "mixed_obstacles")
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=30)
-    parser.add_argument("--protocols", default="settled,paper,factorial,constant")
+    parser.add_argument("--protocols", default="anneal,settled,paper,factorial,constant")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
     print(

@@ -18,7 +18,7 @@ import signal
 import sys
 import warnings
 
-from iqlsim.errors import user_errors
+from iqlsim.errors import EXIT_NO_PLAN, NoPlan, user_errors
 
 EXIT_INTERRUPTED = 130
 """Exit code after Ctrl-C or SIGTERM: the command stopped, its worker processes ended, and no
@@ -124,6 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     except user_errors() as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
+    except NoPlan as exc:  # the planner failed: a result with its own exit code, not bad input
+        print(f"{name}: no plan: {exc}", file=sys.stderr)
+        return EXIT_NO_PLAN
     except BrokenPipeError:  # the reader went away (``iqlsim ... | head``): nothing more to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141

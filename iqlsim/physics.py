@@ -20,17 +20,20 @@ names it.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
 from tqdm import tqdm
 
+from iqlsim.claims import BASELINES, TABLE_ORDER, verdict_cell
+from iqlsim.planner.algorithms import algo_label
 from iqlsim.planner.config import REFERENCES
-from iqlsim.report import ALGO_LABELS, TABLE_ORDER
+from iqlsim.records import counted, fixed_budget, protocol_of
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.result import METRIC_KEYS
-from iqlsim.stats import VERDICTS, claim_verdict, mean_sd
+from iqlsim.stats import BOOTSTRAP_SEED, Comparison, Verdict, judge_family, mean_sd
 from iqlsim.workers import map_in_workers
 from iqlsim.worlds import World
 from iqlsim.worlds.frames import world_frame
@@ -67,12 +70,20 @@ PHYSICS_DECIMALS = {
     "time_s": 2,
 }
 
-#: The paper's physical claims, IQL against CQL: (label, physics key, per-wheel?, IQL should be).
+#: The paper's physical claims, IQL against each baseline: (label, physics key, per-wheel?, IQL
+#: should be, the least effect that matters, relative to the baseline's mean?). 5% of the
+#: torque or energy is what a motor's spec sheet and a battery's life notice; a centimetre of
+#: clearance is a tenth of the smallest robot's clearance margin (the Burger's 0.10 m,
+#: docs/robots.md): less changes no robot's chance of touching a wall.
 CLAIMS = (
-    ("IQL needs less torque than CQL (torque RMS)", "torque_rms_nm", True, "lower"),
-    ("IQL spends less energy than CQL", "energy_j", True, "lower"),
-    ("IQL keeps a larger clearance than CQL (min clearance)", "min_clearance_m", False, "higher"),
+    ("less torque (RMS)", "torque_rms_nm", True, "lower", 0.05, True),
+    ("less energy", "energy_j", True, "lower", 0.05, True),
+    ("larger clearance (min)", "min_clearance_m", False, "higher", 0.01, False),
 )
+
+
+def _smallest_text(smallest: float, relative: bool) -> str:
+    return f"{smallest:.0%}" if relative else f"{smallest * 100:g} cm"
 
 
 # -- (a) simulate many runs ---------------------------------------------------------------
@@ -165,7 +176,9 @@ def simulate_runs(
 
     ``world_by_name`` maps each run's ``world`` to the loaded :class:`World`. ``jobs`` > 1 uses
     that many worker processes (``ProcessPoolExecutor``), each run in a fresh physics client, so
-    the results do not depend on ``jobs``. ``progress`` shows a tqdm bar on stderr. Raises
+    the results do not depend on ``jobs``; runs with the same path on the same world are driven
+    once (the physics is deterministic) and given copies of its result. ``progress`` shows a
+    tqdm bar on stderr. Raises
     :class:`SimError` for a run on an unknown world or a config the robot cannot use.
     """
     tasks = []
@@ -177,21 +190,37 @@ def simulate_runs(
             )
         tasks.append((world_by_name[name], _centres(world_by_name[name], run), config))
     config.validate()  # here, before any worker starts
-    bar = tqdm(total=len(tasks), desc="physics", unit="run", disable=not progress, leave=False)
+    # The physics is deterministic: runs that planned the same path on the same world drive it
+    # identically, so each distinct path is driven once (converged learners often share one).
+    unique: dict[tuple, int] = {}
+    slots, distinct = [], []
+    for task in tasks:
+        world, centres, _ = task
+        key = (id(world), None if centres is None else np.asarray(centres, dtype=float).tobytes())
+        if key not in unique:
+            unique[key] = len(distinct)
+            distinct.append(task)
+        slots.append(unique[key])
+    bar = tqdm(total=len(distinct), desc="physics", unit="path", disable=not progress, leave=False)
     try:
-        if jobs <= 1 or len(tasks) <= 1:
-            results = []
-            for task in tasks:
-                results.append(_simulate_one(task))
+        if jobs <= 1 or len(distinct) <= 1:
+            driven = []
+            for task in distinct:
+                driven.append(_simulate_one(task))
                 bar.update()
-            return results
-        # iqlsim.workers: the workers end with the command, and a run whose worker died is
-        # driven again alone; one that kills its worker every time is recorded as lost.
-        return map_in_workers(
-            _simulate_one, tasks, jobs, on_result=lambda *_: bar.update(), on_lost=lambda _: _no_path(LOST)
-        )
+        else:
+            # iqlsim.workers: the workers end with the command, and a run whose worker died is
+            # driven again alone; one that kills its worker every time is recorded as lost.
+            driven = map_in_workers(
+                _simulate_one,
+                distinct,
+                jobs,
+                on_result=lambda *_: bar.update(),
+                on_lost=lambda _: _no_path(LOST),
+            )
     finally:
         bar.close()
+    return [copy.deepcopy(driven[slot]) for slot in slots]
 
 
 # -- (b) the report section ---------------------------------------------------------------
@@ -213,8 +242,8 @@ def _groups(runs: list[dict]) -> dict[tuple[str, str], dict[str, list[dict]]]:
     """(world, state) -> algo -> runs, all in first-seen order."""
     groups: dict[tuple[str, str], dict[str, list[dict]]] = {}
     for run in runs:
-        if run.get("physics") is None or not run.get("converged", True):
-            continue  # an unconverged run's plan is not a learned result (as in Table 1)
+        if run.get("physics") is None or not counted({"converged": True, **run}):
+            continue  # a run that does not count in Table 1 (unconverged under a stop rule) here neither
         if run["physics"].get("failure") == LOST:
             continue  # nothing was measured (the section names it)
         key = (run["world"], run.get("state", "cell"))
@@ -222,24 +251,33 @@ def _groups(runs: list[dict]) -> dict[tuple[str, str], dict[str, list[dict]]]:
     return groups
 
 
-def _claim_sentence(label: str, key: str, per_wheel: bool, direction: str, by_algo: dict) -> str:
-    samples = {}
-    for algo in ("iql", "cql"):
-        samples[algo] = [
-            v
-            for run in by_algo.get(algo, [])
-            if run["physics"].get("reached_goal")
-            and (v := metric_value(run["physics"], key, per_wheel)) is not None
-        ]
-    verdict, diff = claim_verdict(samples["iql"], samples["cql"], direction)
-    (mean_i, sd_i), (mean_c, sd_c) = mean_sd(samples["iql"]), mean_sd(samples["cql"])
-    text = (
-        f"- {label}: {VERDICTS[verdict]}. IQL {_format(mean_i)} ± {_format(sd_i)} (n = {len(samples['iql'])}) vs CQL "
-        f"{_format(mean_c)} ± {_format(sd_c)} (n = {len(samples['cql'])})"
-    )
-    if diff is not None:
-        text += f"; IQL − CQL = {_format(diff.mean)}, bootstrap 95% CI [{_format(diff.low)}, {_format(diff.high)}]"
-    return text + "."
+def _reached_values(runs: list[dict], key: str, per_wheel: bool) -> list[float]:
+    return [
+        v
+        for run in runs
+        if run["physics"].get("reached_goal")
+        and (v := metric_value(run["physics"], key, per_wheel)) is not None
+    ]
+
+
+def physics_claims(
+    by_algo: dict[str, list[dict]], seed: int = BOOTSTRAP_SEED
+) -> dict[tuple[str, str], Verdict]:
+    """Every physical claim of IQL against every baseline driven in one block (robot, protocol,
+    world, state), as one Holm family (:func:`iqlsim.stats.judge_family`): (claim key,
+    baseline) -> verdict, over the runs that count whose robot reached the goal."""
+    keys, comparisons = [], []
+    iql = by_algo.get("iql", [])
+    for _, key, per_wheel, direction, smallest, relative in CLAIMS:
+        a = _reached_values(iql, key, per_wheel)
+        for baseline in BASELINES:
+            if baseline not in by_algo:
+                continue
+            b = _reached_values(by_algo[baseline], key, per_wheel)
+            effect = smallest * abs(mean_sd(b)[0]) if relative and b else smallest
+            keys.append((key, baseline))
+            comparisons.append(Comparison(tuple(a), tuple(b), direction, effect) if a and b else None)
+    return dict(zip(keys, judge_family(comparisons, seed=seed)))
 
 
 def robot_entry(name: str, title: str, config: SimConfig, worlds: list[World]) -> dict:
@@ -267,8 +305,6 @@ def physics_sections(
     """The claims per robot (a table), then :func:`physics_report_section` for each robot and
     protocol (the protocol named in the heading when there are several), with the ``paths``
     from other planners (``compare --path``) beside the planners' rows."""
-    from iqlsim.report import protocol_of
-
     several = len(protocols) > 1
     sections = [claims_by_robot(runs, protocols, robots)]
     for robot in robots:
@@ -287,61 +323,62 @@ def physics_sections(
     return sections
 
 
-_SHORT_VERDICTS = {
-    "held": "held",
-    "not shown": "not shown",
-    "opposite": "opposite",
-    "untestable": "untestable",
-}
+def _baseline_mean(by_algo: dict[str, list[dict]], baseline: str, key: str, per_wheel: bool) -> float | None:
+    values = _reached_values(by_algo.get(baseline, []), key, per_wheel)
+    return mean_sd(values)[0] if values else None
 
 
-def claims_by_robot(runs: list[dict], protocols: list[str], robots: list[dict]) -> str:
-    """Markdown: one row per robot, world (and state, protocol), one column per claim: its
-    verdict and IQL − CQL with the bootstrap 95% interval."""
-    from iqlsim.report import protocol_of
+def _claim_cell(verdict: Verdict, key: str, baseline_mean: float | None) -> str:
+    """A physical claim's verdict cell: for torque and energy the share of the baseline's mean."""
+    digits = PHYSICS_DECIMALS[key]
+    return verdict_cell(verdict, digits, None if key == "min_clearance_m" else baseline_mean)
 
-    lines = ["## The paper's physical claims, robot by robot", ""]
-    lines.append(
-        "Each claim compares IQL with CQL over the converged runs whose robot reached the goal: *held* only "
-        "when the bootstrap 95% interval of IQL − CQL excludes 0 in the claimed direction; *not shown* when it "
-        "includes 0; *opposite* when it excludes 0 on the other side. Each cell: the verdict, for torque and "
-        "energy IQL − CQL as a share of CQL's mean, then IQL − CQL with its 95% interval (N m, J, m). Each "
-        "robot's own table below gives the torque also as a fraction of its motor limit."
-    )
-    lines += ["", "| robot | cells | world | " + " | ".join(label for label, *_ in CLAIMS) + " |"]
-    lines.append("|" + "---|" * (3 + len(CLAIMS)))
+
+PHYSICS_CLAIMS_METHOD = (
+    "Each claim compares IQL with each baseline over the runs that count (Table 1's) whose robot reached the goal, "
+    "by IQL − baseline and its bootstrap 95% interval; the claims of one robot, protocol, world and state model "
+    "against every baseline are one Holm family (family-wise level 0.05), as the grid claims are. *held* needs "
+    "the adjusted p at most 0.05 and at least the least effect that matters, "
+    + ", ".join(f"{_smallest_text(c[4], c[5])} for {c[0]}" for c in CLAIMS)
+    + " (of the baseline's mean where a share); a smaller real difference reads *negligible*; where every "
+    "run of both drove the same path the difference is exact (*deterministic*)."
+)
+
+
+def claims_by_robot(
+    runs: list[dict], protocols: list[str], robots: list[dict], baselines: tuple[str, ...] = ("cql",)
+) -> str:
+    """Markdown: one row per robot, block (world, state, protocol) and baseline of ``baselines``,
+    one column per physical claim (:func:`physics_claims`: the family is every baseline driven,
+    whichever rows are shown; each robot's own section gives the rest)."""
+    lines = ["## The paper's physical claims, robot by robot", "", PHYSICS_CLAIMS_METHOD]
+    if set(baselines) != set(BASELINES):
+        shown = ", ".join(algo_label(b) for b in baselines)
+        lines[-1] += f" Here IQL against {shown}; each robot's section below gives every baseline."
+    lines.append("")
+    lines += ["| robot | cells | world | IQL vs | " + " | ".join(c[0] for c in CLAIMS) + " |"]
+    lines.append("|" + "---|" * (4 + len(CLAIMS)))
     for robot in robots:
         mine = for_robot(runs, robot["name"])
         for protocol in protocols:
             groups = _groups([r for r in mine if protocol_of(r) == protocol])
             for (world, state), by_algo in groups.items():
+                verdicts = physics_claims(by_algo)
                 place = (
                     world
                     + (f" ({state})" if state != "cell" else "")
                     + (f", {protocol}" if len(protocols) > 1 else "")
                 )
                 cells = robot.get("cell_size_m", {}).get(world)
-                row = [f"`{robot['name']}`", "–" if cells is None else f"{cells:g} m", place]
-                for _, key, per_wheel, direction in CLAIMS:
-                    samples = {
-                        algo: [
-                            v
-                            for run in by_algo.get(algo, [])
-                            if run["physics"].get("reached_goal")
-                            and (v := metric_value(run["physics"], key, per_wheel)) is not None
-                        ]
-                        for algo in ("iql", "cql")
-                    }
-                    verdict, diff = claim_verdict(samples["iql"], samples["cql"], direction)
-                    text = f"**{_SHORT_VERDICTS[verdict]}**"
-                    if diff is not None:
-                        cql_mean = mean_sd(samples["cql"])[0]
-                        share = (
-                            f" {diff.mean / cql_mean:+.0%}" if key != "min_clearance_m" and cql_mean else ""
+                for baseline in (b for b in BASELINES if b in by_algo and b in baselines):
+                    row = [f"`{robot['name']}`", "–" if cells is None else f"{cells:g} m", place]
+                    row.append(algo_label(baseline))
+                    for _, key, per_wheel, *_ in CLAIMS:
+                        verdict = verdicts[(key, baseline)]
+                        row.append(
+                            _claim_cell(verdict, key, _baseline_mean(by_algo, baseline, key, per_wheel))
                         )
-                        text += f"{share} ({_format(diff.mean)} [{_format(diff.low)}, {_format(diff.high)}])"
-                    row.append(text)
-                lines.append("| " + " | ".join(row) + " |")
+                    lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -368,8 +405,9 @@ def physics_report_section(
     about = f" (motor limit {limit:g} N m a wheel)" if limit else ""
     lines.append(
         f"Each plan driven by the PD follower on the simulated {robot['title']}{about} (docs/robots.md, "
-        "docs/simulation.md), the plans made in its configuration space. Mean ± SD over the converged runs whose "
-        "robot reached the goal; *reached* and *collisions (all runs)* count every converged run."
+        "docs/simulation.md), the plans made in its configuration space. Mean ± SD over the runs that count (Table "
+        "1's: converged under a stop rule, with a plan under a fixed budget) whose robot reached the goal; *reached* "
+        "and *collisions (all runs)* count every run that counts."
     )
     lost = lost_runs(runs)
     if lost:
@@ -391,7 +429,7 @@ def physics_report_section(
         lines.append("|" + "---|" * len(header))
         for algo, algo_runs in by_algo.items():
             done = [run for run in algo_runs if run["physics"].get("reached_goal")]
-            cells = [ALGO_LABELS.get(algo, algo), f"{len(done)}/{len(algo_runs)}"]
+            cells = [algo_label(algo), f"{len(done)}/{len(algo_runs)}"]
             for _, key, per_wheel in PHYSICS_COLUMNS:
                 if key == "collisions":
                     continue  # counted over every run, in the last column
@@ -416,9 +454,18 @@ def physics_report_section(
                     cells.append("–" if value is None else f"{value:.{PHYSICS_DECIMALS[key]}f}")
             cells.append(str(int(physics.get("collisions") or 0)))
             lines.append("| " + " | ".join(cells) + " |")
-        lines += ["", f"The paper's physical claims on {world}:", ""]
-        for label, key, per_wheel, direction in CLAIMS:
-            lines.append(_claim_sentence(label, key, per_wheel, direction, by_algo))
+        baselines = [b for b in BASELINES if b in by_algo]
+        if "iql" in by_algo and baselines:
+            verdicts = physics_claims(by_algo)
+            lines += ["", f"The paper's physical claims on {world}, IQL − baseline:", ""]
+            lines.append("| IQL vs | " + " | ".join(c[0] for c in CLAIMS) + " |")
+            lines.append("|" + "---|" * (1 + len(CLAIMS)))
+            for baseline in baselines:
+                cells = [
+                    _claim_cell(verdicts[(key, baseline)], key, _baseline_mean(by_algo, baseline, key, wheel))
+                    for _, key, wheel, *_ in CLAIMS
+                ]
+                lines.append("| " + " | ".join([algo_label(baseline), *cells]) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -468,7 +515,7 @@ def median_caption(world: str, robot: str, chosen: dict, n_runs: int, physics: d
     and units (:data:`PHYSICS_COLUMNS`), and how it ended."""
     from iqlsim.sim.render import outcome_text
 
-    label = ALGO_LABELS.get(chosen["algo"], chosen["algo"])
+    label = algo_label(chosen["algo"])
     if chosen["algo"] in REFERENCES:
         which = f"{label}, the exact reference (deterministic: one run)"
     else:
@@ -509,7 +556,7 @@ def driven_paths_title(world: str, state: str, robot: str, protocol: str | None 
 
 def snapshot_alt(algo: str, robot: str, world: str, state: str) -> str:
     """A snapshot's alt text in the report: whose run, driven by which robot, where."""
-    label = ALGO_LABELS.get(algo, algo)
+    label = algo_label(algo)
     which = f"{label} (exact reference)" if algo in REFERENCES else f"{label}, median run"
     return f"{which}, robot {robot}, {world} ({state} states)"
 
@@ -528,12 +575,16 @@ def driven_paths_figure(world: World, runs_with_traces: list[dict], title: str =
     for run in runs_with_traces:
         path = (run.get("physics") or {}).get("driven_path_m") or []
         if len(path) >= 2:
-            label = ALGO_LABELS.get(run["algo"], run["algo"])
+            label = algo_label(run["algo"])
             paths.setdefault(label, []).append(np.asarray(path, dtype=float))
             converged[label] = converged.get(label, 0) + bool(run.get("converged", True))
-            exact = run["algo"] in REFERENCES
-            notes[label] = "exact reference" if exact else f"{converged[label]} converged"
-    order = [ALGO_LABELS.get(a, a) for a in (*TABLE_ORDER, *REFERENCES)]  # the report's order
+            if run["algo"] in REFERENCES:
+                notes[label] = "exact reference"
+            elif fixed_budget(run):  # converged is the oracle's: at its own optimum
+                notes[label] = f"{converged[label]} of {len(paths[label])} at its optimum"
+            else:
+                notes[label] = f"{converged[label]} converged"
+    order = [algo_label(a) for a in (*TABLE_ORDER, *REFERENCES)]  # the report's order
     paths = dict(
         sorted(
             paths.items(),

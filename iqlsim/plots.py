@@ -1,7 +1,9 @@
-"""Report figures drawn with matplotlib's headless Agg backend: learning curves and Fig. 5."""
+"""Report figures drawn with matplotlib's headless Agg backend: learning curves, regret curves and
+Fig. 5."""
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
 from typing import Any
 
@@ -12,20 +14,29 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from iqlsim.report import ALGO_LABELS, TABLE_ORDER, protocol_of, protocols_in  # noqa: E402
+from iqlsim.claims import TABLE_ORDER  # noqa: E402
+from iqlsim.convergence import regret_curves  # noqa: E402
+from iqlsim.planner.algorithms import algo_label  # noqa: E402
+from iqlsim.records import counted, protocol_of, protocols_in, values  # noqa: E402
 from iqlsim.stats import mean_sd  # noqa: E402
+
+#: The most episodes a learning curve draws (every k-th when there are more).
+LEARNING_CURVE_POINTS = 1000
 
 
 def learning_curves_figure(
     runs: Sequence[dict[str, Any]], worlds: Sequence[str], states: Sequence[str], algos
 ):
     """Steps per episode: median over the runs still training at each episode, with the
-    interquartile band, one line per planner and one panel per world and state model."""
+    interquartile band, one line per planner and one panel per world (columns) and state
+    model and protocol (rows: a protocol's runs are never pooled with another's)."""
+    protocols = protocols_in([r for r in runs if r["algo"] in algos]) or ["paper"]
+    rows = [(state, protocol) for protocol in protocols for state in states]
     fig, axes = plt.subplots(
-        len(states), len(worlds), figsize=(5.2 * len(worlds), 3.6 * len(states)), squeeze=False, sharey=True
+        len(rows), len(worlds), figsize=(5.2 * len(worlds), 3.6 * len(rows)), squeeze=False, sharey=True
     )
     order = [a for a in TABLE_ORDER if a in algos] + [a for a in algos if a not in TABLE_ORDER]
-    for i, state in enumerate(states):
+    for i, (state, protocol) in enumerate(rows):
         for j, world in enumerate(worlds):
             ax = axes[i][j]
             for algo in order:
@@ -33,6 +44,7 @@ def learning_curves_figure(
                     r["steps_per_episode"]
                     for r in runs
                     if (r["world"], r["state"], r["algo"]) == (world, state, algo)
+                    and protocol_of(r) == protocol
                 ]
                 if not curves:
                     continue
@@ -46,19 +58,101 @@ def learning_curves_figure(
                 if not episodes.size:
                     continue
                 low, median, high = np.nanpercentile(padded[:, keep], [25, 50, 75], axis=0)
-                (line,) = ax.plot(episodes, median, label=ALGO_LABELS.get(algo, algo), linewidth=1.3)
-                ax.fill_between(episodes, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+                # at most LEARNING_CURVE_POINTS drawn (a 10,000-episode budget would make a 10 MB SVG)
+                stride = max(1, -(-episodes.size // LEARNING_CURVE_POINTS))
+                episodes, low, median, high = (a[::stride] for a in (episodes, low, median, high))
+                (line,) = ax.plot(episodes, median, label=algo_label(algo), linewidth=1.3)
+                ax.fill_between(
+                    episodes, low, high, color=line.get_color(), alpha=0.2, linewidth=0, rasterized=True
+                )
             ax.set_yscale("log")
-            ax.set_title(f"{world} ({state})", fontsize=10)
+            ax.set_title(
+                f"{world} ({state})" + (f", protocol {protocol}" if len(protocols) > 1 else ""), fontsize=10
+            )
             ax.set_xlabel("episode")
             if j == 0:
                 ax.set_ylabel("steps per episode")
             ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8)
+            if ax.lines:
+                ax.legend(fontsize=8, ncol=2 if len(ax.lines) > 6 else 1)
     title = "Learning curves: median and interquartile range over runs still training"
     if len(worlds) == 1:  # one panel is narrower than the title: two lines, not a clipped one
         title = "Learning curves: median and interquartile range\nover runs still training"
     fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
+#: Where a greedy path that does not reach the goal is drawn on the regret axis (its regret is
+#: unbounded): the top of the axis, labelled so; real regrets are drawn up to it.
+FAILED_REGRET = 10.0
+#: Relative regrets below this are drawn at it (the axis is logarithmic; 0 is the optimum).
+REGRET_FLOOR = 1e-4
+
+
+def regret_curves_figure(
+    runs: Sequence[dict[str, Any]],
+    worlds: Sequence[str],
+    states: Sequence[str],
+    algos: Sequence[str],
+    x: str = "episodes",
+) -> Figure:
+    """The sample-efficiency plot: relative regret of the greedy path (its return's shortfall
+    from the learner's own exact optimum, a share of it) against episodes or moves (``x``),
+    median and interquartile band over the runs, one line per learner; a panel per world
+    (columns) and state model and protocol (rows). A greedy path that fails counts as
+    :data:`FAILED_REGRET` (the top), a regret below :data:`REGRET_FLOOR` as the floor."""
+    learners = [r for r in runs if r["algo"] in algos]
+    protocols = protocols_in(learners) or ["paper"]
+    rows = [(state, protocol) for protocol in protocols for state in states]
+    curves = regret_curves(learners, x)
+    order = [a for a in TABLE_ORDER if a in algos] + [a for a in algos if a not in TABLE_ORDER]
+    fig, axes = plt.subplots(
+        len(rows), len(worlds), figsize=(5.4 * len(worlds), 3.5 * len(rows)), squeeze=False, sharey=True
+    )
+    for i, (state, protocol) in enumerate(rows):
+        for j, world in enumerate(worlds):
+            ax = axes[i][j]
+            for algo in order:
+                found = curves.get((protocol, world, state, algo))
+                if found is None:
+                    continue
+                axis, regrets = found
+                drawn = np.clip(
+                    np.where(np.isinf(regrets), FAILED_REGRET, regrets), REGRET_FLOOR, FAILED_REGRET
+                )
+                training = np.sum(~np.isnan(drawn), axis=0)
+                keep = training >= max(1, drawn.shape[0] // 2)
+                if not keep.any():
+                    continue
+                low, median, high = np.nanpercentile(drawn[:, keep], [25, 50, 75], axis=0)
+                (line,) = ax.plot(
+                    axis[keep], median, label=f"{algo_label(algo)} ({drawn.shape[0]})", linewidth=1.3
+                )
+                ax.fill_between(  # rasterized: a vector band of 10,000 episodes is megabytes of SVG
+                    axis[keep], low, high, color=line.get_color(), alpha=0.18, linewidth=0, rasterized=True
+                )
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_ylim(REGRET_FLOOR * 0.8, FAILED_REGRET * 1.25)
+            ax.axhline(0.01, color="0.4", linewidth=0.8, linestyle="--")
+            ax.axhline(FAILED_REGRET, color="0.6", linewidth=0.6, linestyle=":")
+            ax.set_title(f"{world} ({state}), protocol {protocol}", fontsize=10)
+            ax.set_xlabel("episode" if x == "episodes" else "moves made")
+            if j == 0:
+                ax.set_ylabel("relative regret of the greedy path")
+            ax.grid(True, alpha=0.3)
+            if ax.lines:
+                ax.legend(
+                    fontsize=7, ncol=2 if len(ax.lines) > 6 else 1, title="learner (runs)", title_fontsize=7
+                )
+    title = (
+        "Relative regret against "
+        + ("episodes" if x == "episodes" else "moves")
+        + ": median and interquartile band over the runs; dashed: 1% (the oracle's tolerance); "
+        f"a path that fails is drawn at {FAILED_REGRET:g} (dotted), a regret below {REGRET_FLOOR:g} at {REGRET_FLOOR:g}"
+    )
+    fig.suptitle(textwrap.fill(title, width=int(75 * len(worlds))), fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -68,13 +162,13 @@ def _bar_panels(
     worlds: Sequence[str],
     states: Sequence[str],
     algos: Sequence[str],
-    value_of,
+    values_of,
     ylabel: str,
     title: str,
 ) -> Figure:
     """One panel per state model (rows) and world (columns); per planner a bar of the mean of
-    ``value_of(run)`` over its converged runs with a 1-sd error bar, one bar per protocol side by
-    side when the runs have several."""
+    ``values_of(runs)`` (the figures of one planner's runs in one block) with a 1-sd error bar,
+    one bar per protocol side by side when the runs have several."""
     learners = [r for r in runs if r["algo"] in algos]
     protocols = protocols_in(learners) or ["paper"]
     order = [a for a in TABLE_ORDER if a in algos] + [a for a in algos if a not in TABLE_ORDER]
@@ -97,13 +191,14 @@ def _bar_panels(
             for k, protocol in enumerate(protocols):
                 xs, means, sds = [], [], []
                 for x, algo in enumerate(order):
-                    values = [
-                        value_of(r)
-                        for r in learners
-                        if (r["world"], r["state"], r["algo"]) == (world, state, algo)
-                        and protocol_of(r) == protocol
-                        and r["converged"]
-                    ]
+                    values = values_of(
+                        [
+                            r
+                            for r in learners
+                            if (r["world"], r["state"], r["algo"]) == (world, state, algo)
+                            and protocol_of(r) == protocol
+                        ]
+                    )
                     if not values:
                         continue
                     mean, sd = mean_sd(values)
@@ -120,7 +215,7 @@ def _bar_panels(
                         color=colours[k % len(colours)],
                         label=protocol if len(protocols) > 1 else None,
                     )
-            ax.set_xticks(range(len(order)), [ALGO_LABELS.get(a, a) for a in order])
+            ax.set_xticks(range(len(order)), [algo_label(a) for a in order])
             ax.set_xlim(-0.5, len(order) - 0.5)
             ax.set_title(f"{world} ({state})", fontsize=10)
             if j == 0:
@@ -132,23 +227,27 @@ def _bar_panels(
     return fig
 
 
-def _steps_sd(run: dict[str, Any]) -> float:
-    return mean_sd(run["steps_per_episode"])[1]
+def _steps_sds(runs: Sequence[dict[str, Any]]) -> list[float]:
+    """Per run that counts (iqlsim.records.counted), the sd of its steps per episode."""
+    return [mean_sd(r["steps_per_episode"])[1] for r in runs if counted(r)]
 
 
 def figure_5a(
     runs: Sequence[dict[str, Any]], worlds: Sequence[str], states: Sequence[str], algos: Sequence[str]
 ) -> Figure:
-    """Fig. 5(a): mean episodes to convergence per planner (sd error bars), over converged runs;
-    one panel per world and state model, one bar per planner (and protocol)."""
+    """Fig. 5(a): mean episodes to convergence per planner (sd error bars), as Table 1 counts
+    them (:func:`iqlsim.records.values`: the converged runs under a stop rule; under a fixed
+    budget every run, to its own optimum, one that never got there at its budget); one panel per
+    world and state model, one bar per planner (and protocol)."""
     return _bar_panels(
         runs,
         worlds,
         states,
         algos,
-        lambda r: float(r["episodes"]),
+        lambda group: values(group, "episodes"),
         "episodes",
-        "Fig. 5(a): episodes to convergence\nmean ± sd over converged runs",
+        "Fig. 5(a): episodes to convergence (under a fixed budget: to the learner's own optimum,\n"
+        "a run that never got there at its budget), mean ± sd over the runs that count",
     )
 
 
@@ -162,7 +261,7 @@ def figure_5b(
         worlds,
         states,
         algos,
-        _steps_sd,
+        _steps_sds,
         "sd of steps per episode",
-        "Fig. 5(b): standard deviation of steps per episode within a run\nmean ± sd over converged runs",
+        "Fig. 5(b): standard deviation of steps per episode within a run\nmean ± sd over the runs that count",
     )

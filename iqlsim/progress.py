@@ -22,11 +22,32 @@ from iqlsim.planner.train import TrainProgress, TrainResult
 #: Seconds between two plain progress lines (stderr not a terminal).
 LINE_INTERVAL_S = 5.0
 
-#: The learners that do not settle under the ``settled`` protocol, by design (docs/planner.md), and why.
+#: The kinds of learner that do not settle under the ``settled`` protocol, by design
+#: (docs/planner.md), and why: read from the learner table (:func:`learner_kind`), so the
+#: ablation's variants with Alg. 3 are told what IQL is.
 UNSETTLED_LEARNERS = {
     "sarsa": "its targets follow its own exploring moves, so its values keep moving",
-    "iql": "Alg. 2 never re-tests the moves away from the goal",
+    "alg3": "Alg. 2 never re-tests the moves away from the goal",
 }
+
+
+def learner_kind(algo: str) -> str:
+    """``alg3`` (Alg. 3's action selection: IQL and the variants with it), ``sarsa`` (SARSA's
+    update) or ``q`` (epsilon-greedy Q-learning), from the learner table; ``q`` for a name
+    the table does not know (a reference)."""
+    from iqlsim.planner.algorithms import LEARNERS, get_algorithm
+
+    if algo not in LEARNERS:
+        return "q"
+    algorithm = get_algorithm(algo)
+    if algorithm.selection == "improved":
+        return "alg3"
+    return "sarsa" if algorithm.update == "sarsa" else "q"
+
+
+def percent(share: float) -> str:
+    """A tolerance or share as a percentage with the digits it has (1%, 0.5%)."""
+    return f"{100 * share:g}%"
 
 
 def progress_mode(quiet: bool, stream: TextIO) -> str:
@@ -193,7 +214,10 @@ def unconverged_reason(record: dict[str, Any]) -> str | None:
     with (0 resolved from the map)."""
     if record["algo"] in REFERENCES or record["converged"]:
         return None
-    if record["algo"] in UNSETTLED_LEARNERS and parse_protocol(record["protocol"])[0] == "settled":
+    if record["config"].get("stop_rule") == "none":
+        return "short"  # a fixed budget, judged by the oracle: not at its optimum at the end
+    settled = parse_protocol(record["protocol"])[0] == "settled"
+    if learner_kind(record["algo"]) in UNSETTLED_LEARNERS and settled:
         return "unsettled"
     steps = record["steps_per_episode"]
     cut = sum(1 for moves in steps if moves == record["config"]["max_steps"])
@@ -201,9 +225,13 @@ def unconverged_reason(record: dict[str, Any]) -> str | None:
 
 
 def _unsettled(algo: str, protocol_option: str) -> str:
+    from iqlsim.planner.algorithms import algo_label
+
+    why = UNSETTLED_LEARNERS[learner_kind(algo)]
     return (
-        f"{algo.upper()} does not settle under the 'settled' protocol, by design ({UNSETTLED_LEARNERS[algo]}; "
-        f"docs/planner.md): {protocol_option} paper gives the paper's stopping rule"
+        f"{algo_label(algo)} does not settle under the 'settled' protocol, by design ({why}; "
+        f"docs/planner.md): {protocol_option} anneal trains a fixed budget and judges it against the exact "
+        f"optimum, {protocol_option} paper gives the paper's stopping rule"
     )
 
 
@@ -212,7 +240,8 @@ RAISE_STEPS = (
     "raise --max-steps, or leave it 0 (the default, derived from the map) and raise --steps-per-free-cell"
 )
 RAISE_EPISODES = (
-    "raise --max-episodes, or leave it 0 (the default, derived from the map) and raise --episodes-per-move"
+    "raise --max-episodes, or leave it 0 (the default, derived from the map) and raise --episodes-per-move "
+    "(and --max-derived-episodes where it caps the budget)"
 )
 
 
@@ -225,10 +254,24 @@ def unconverged_hint(record: dict[str, Any], protocol_option: str = "--protocol"
     config = record["config"]
     if reason == "unsettled":
         return _unsettled(record["algo"], protocol_option)
+    if reason == "short":
+        regret = (record.get("oracle") or {}).get("final_relative_regret")
+        where = (
+            "does not reach the goal"
+            if regret is None
+            else f"is {_share(regret)} below its own exact optimum"
+        )
+        advice = _SHORT_ADVICE.get(
+            learner_kind(record["algo"]), f"a longer budget may help ({_budget_option(record)})"
+        )
+        return (
+            f"after its {record['episodes_trained']:,}-episode budget its greedy path {where} "
+            f"(within {percent(config.get('optimum_tolerance', 0.01))} counts); {advice}"
+        )
     if reason == "cut":
         steps = record["steps_per_episode"]
         cut = sum(1 for moves in steps if moves == config["max_steps"])
-        trapped = FIELD_TRAP if record["algo"] == "iql" else ""
+        trapped = FIELD_TRAP if learner_kind(record["algo"]) == "alg3" else ""
         return (
             f"{cut:,} of its {len(steps):,} episodes were cut at {config['max_steps']:,} moves{trapped}: "
             f"{RAISE_STEPS}"
@@ -246,17 +289,89 @@ FIELD_TRAP = (
 )
 
 
+def _share(relative: float) -> str:
+    """A relative regret as a share of the optimum, with the digits it needs."""
+    if relative >= 0.1:
+        return f"{relative:.1%}"
+    return f"{relative:.2%}" if relative >= 0.0001 else "less than 0.01%"
+
+
+#: Why a learner ends a fixed budget short of its optimum, and what may help (docs/planner.md).
+_SHORT_ADVICE = {
+    "alg3": (
+        "IQL explores only towards the goal (Alg. 2), so it seldom values the moves away from it that its "
+        "optimum may need, and more episodes do not always help (docs/planner.md, 'IQL taken apart')"
+    ),
+    "sarsa": (
+        "SARSA's on-policy values follow its exploring moves and settle on a loop as exploration ends "
+        "(docs/planner.md); --algo cql learns this map's optimum"
+    ),
+}
+
+
 def batch_hint(reason: str, algo: str, protocol_option: str = "--protocols") -> str:
     """:func:`unconverged_hint` for a group of runs of one learner that stopped for ``reason``."""
     if reason == "unsettled":
         return _unsettled(algo, protocol_option)
+    if reason == "short":
+        return "they ended their budget short of their own exact optimum; " + _SHORT_ADVICE.get(
+            learner_kind(algo), RAISE_EPISODES
+        )
     if reason == "cut":
         return f"most of their episodes were cut at the step limit: {RAISE_STEPS}"
     return f"they stopped at their episode limit: {RAISE_EPISODES}"
+
+
+#: What may give a learner a plan where its greedy path failed, by learner (docs/planner.md).
+_NO_PLAN_ADVICE = {
+    "alg3": (
+        "IQL explores only towards the goal (Alg. 2) and its field (Eq. 2-3) leads into dead ends on mazes and "
+        "large maps: a longer budget may help ({budget}), and --algo cql or "
+        "--algo optimal plans this map"
+    ),
+    "sarsa": (
+        "SARSA's values follow its own exploring moves and its greedy path often loops (docs/planner.md): try "
+        "--algo cql, or --algo optimal"
+    ),
+}
+_NO_PLAN_DEFAULT = (
+    "a longer budget may help ({budget}), or exploring starts "
+    "(--exploring-starts 1); --algo optimal plans this map exactly"
+)
+
+
+def _budget_option(record: dict[str, Any]) -> str:
+    """Which option sets this run's episode budget, and its value: ``--max-episodes`` when given,
+    ``--max-derived-episodes`` when the derived budget was capped, else ``--episodes-per-move``."""
+    config, budget = record["config"], record.get("budget") or {}
+    if "max_episodes" not in (budget.get("derived") or ["max_episodes"]):
+        return f"--max-episodes, now {record['episodes_trained']:,}"
+    if budget.get("capped"):
+        return f"--max-derived-episodes, now {config.get('max_derived_episodes', 0):,}, or --max-episodes"
+    return f"--episodes-per-move, now {config.get('episodes_per_move', 0.0):g}"
+
+
+def no_plan_hint(record: dict[str, Any]) -> str:
+    """Why a learner (a ``plan.json`` record with no waypoints) gave no plan, and what may help,
+    in one line (the message of :class:`iqlsim.errors.NoPlan`)."""
+    config = record["config"]
+    steps = record["steps_per_episode"]
+    cut = sum(1 for moves in steps if moves == config["max_steps"])
+    text = (
+        f"{record['algo']} trained {record['episodes_trained']:,} episodes under protocol "
+        f"'{record['protocol']}' and its greedy path from the start does not reach the goal (it runs into a "
+        "wall or loops); plan.json records the run with plan_found: false"
+    )
+    if steps and 2 * cut > len(steps):
+        text += f"; {cut:,} of its episodes were cut at {config['max_steps']:,} moves ({RAISE_STEPS})"
+    advice = _NO_PLAN_ADVICE.get(learner_kind(record["algo"]), _NO_PLAN_DEFAULT)
+    budget = _budget_option(record)
+    return f"{text}; {advice.format(budget=budget)}"
 
 
 def warn_unconverged(command: str, record: dict[str, Any], stream: TextIO | None = None) -> None:
     """One line on stderr for a run that stopped unconverged: why, and the option that helps."""
     hint = unconverged_hint(record)
     if hint is not None:
-        print(f"{command}: the run did not converge; {hint}", file=sys.stderr if stream is None else stream)
+        what = "reach its own optimum" if unconverged_reason(record) == "short" else "converge"
+        print(f"{command}: the run did not {what}; {hint}", file=sys.stderr if stream is None else stream)

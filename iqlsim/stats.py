@@ -44,12 +44,21 @@ class Difference:
         return f"{self.mean:+.{digits}f} [{self.low:+.{digits}f}, {self.high:+.{digits}f}]"
 
 
-def _resampled_means(x: np.ndarray, y: np.ndarray, resamples: int) -> tuple[np.ndarray, np.ndarray]:
+#: Resamples are drawn this many at a time (bounded memory: 30 values x 40,000 x 8 bytes).
+_RESAMPLE_CHUNK = 40_000
+
+
+def _resampled_means(
+    x: np.ndarray, y: np.ndarray, resamples: int, seed: int = BOOTSTRAP_SEED
+) -> tuple[np.ndarray, np.ndarray]:
     """Bootstrap means of x and y, resampled independently from one constant-seeded generator,
     so every statistic of the same two samples sees the same resamples."""
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    means_x = x[rng.integers(0, x.size, size=(resamples, x.size))].mean(axis=1)
-    means_y = y[rng.integers(0, y.size, size=(resamples, y.size))].mean(axis=1)
+    rng = np.random.default_rng(seed)
+    means_x, means_y = np.empty(resamples), np.empty(resamples)
+    for first in range(0, resamples, _RESAMPLE_CHUNK):
+        n = min(_RESAMPLE_CHUNK, resamples - first)
+        means_x[first : first + n] = x[rng.integers(0, x.size, size=(n, x.size))].mean(axis=1)
+        means_y[first : first + n] = y[rng.integers(0, y.size, size=(n, y.size))].mean(axis=1)
     return means_x, means_y
 
 
@@ -63,7 +72,11 @@ def _achieved_significance(diffs: np.ndarray) -> float:
 
 
 def bootstrap_difference(
-    a: Sequence[float], b: Sequence[float], level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES
+    a: Sequence[float],
+    b: Sequence[float],
+    level: float = 0.95,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
 ) -> Difference | None:
     """Percentile bootstrap of mean(a) - mean(b), the two samples resampled independently.
 
@@ -73,7 +86,7 @@ def bootstrap_difference(
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if x.size == 0 or y.size == 0:
         return None
-    means_x, means_y = _resampled_means(x, y, resamples)
+    means_x, means_y = _resampled_means(x, y, resamples, seed)
     diffs = means_x - means_y
     tail = (1.0 - level) / 2.0
     low, high = np.quantile(diffs, [tail, 1.0 - tail])
@@ -117,28 +130,44 @@ def holm(pvalues: Sequence[float], level: float = FAMILY_LEVEL) -> list[bool]:
 MIN_SAMPLES = 2
 """A claim is tested only with at least this many runs on each side (one run has no spread)."""
 
-VERDICTS = {
-    "held": "**held**",
-    "not shown": "**not shown** (the 95% interval includes 0: these runs cannot tell the two apart)",
-    "opposite": "**did not hold: the opposite held** (the interval excludes 0 on the other side)",
-    "untestable": f"**could not be tested** (fewer than {MIN_SAMPLES} runs on a side)",
-}
+#: The most resamples a p-value near the family's threshold is given (module docstring of
+#: :func:`judge_family`), and how many Monte Carlo standard errors must separate it from the
+#: threshold before its verdict is taken.
+MAX_RESAMPLES = 640_000
+MC_MARGIN_SE = 4.0
+
+#: The verdict words (:class:`Verdict`'s ``word``): what each means is in ``CLAIMS_METHOD``.
+VERDICTS = ("held", "negligible", "not shown", "opposite", "untestable")
 
 
-def claim_verdict(a: Sequence[float], b: Sequence[float], direction: str) -> tuple[str, Difference | None]:
-    """Test the claim "mean(a) is ``direction`` ('lower' or 'higher') than mean(b)".
+@dataclass(frozen=True)
+class Comparison:
+    """One claim's data: "mean(a) is ``direction`` ('lower' or 'higher') than mean(b)", and the
+    smallest difference of means, in the metric's units, that matters."""
 
-    Returns a key of :data:`VERDICTS` and the bootstrap difference: "held" only when the 95%
-    interval of mean(a) - mean(b) excludes zero in the claimed direction.
-    """
-    _check_direction(direction)
-    if min(len(a), len(b)) < MIN_SAMPLES:
-        return "untestable", None
-    diff = bootstrap_difference(a, b)
-    assert diff is not None
-    below, above = diff.excludes_zero_below(), diff.excludes_zero_above()
-    held, opposite = (below, above) if direction == "lower" else (above, below)
-    return ("held" if held else "opposite" if opposite else "not shown"), diff
+    a: tuple[float, ...]
+    b: tuple[float, ...]
+    direction: str
+    smallest_effect: float
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """A claim after its family's test (:func:`judge_family`)."""
+
+    word: str  # one of VERDICTS
+    difference: Difference | None  # None when untestable
+    p_holm: float | None  # None when untestable or deterministic
+    mc_error: float | None  # Monte Carlo standard error of p_holm (the bootstrap's own noise)
+    resamples: int  # bootstrap resamples behind p (0: deterministic or untestable)
+    deterministic: bool  # both sides without spread: the difference is exact, not estimated
+    smallest_effect: float
+    borderline: bool = False  # p_holm within the Monte Carlo margin of the level at MAX_RESAMPLES
+
+
+def _no_spread(values: np.ndarray) -> bool:
+    """Every value the same, up to float noise (the same path's figures summed in another order)."""
+    return float(np.ptp(values)) <= 1e-9 * max(1.0, float(np.abs(values).max()))
 
 
 def _check_direction(direction: str) -> None:
@@ -146,30 +175,119 @@ def _check_direction(direction: str) -> None:
         raise ValueError(f"direction must be 'lower' or 'higher', got {direction!r}")
 
 
-def family_verdicts(
-    tests: Sequence[tuple[Difference | None, str]], level: float = FAMILY_LEVEL
-) -> list[tuple[str, float | None]]:
-    """Holm-adjusted verdicts of a family of directional claims.
+def _p_error(p: float, resamples: int) -> float:
+    """The Monte Carlo standard error of a two-sided ASL p = 2 t from B resamples (t's binomial
+    error, doubled), never below that of one resample in B."""
+    tail = min(0.5, max(p / 2.0, 1.0 / resamples))
+    return 2.0 * math.sqrt(tail * (1.0 - tail) / resamples)
 
-    ``tests`` holds (difference, direction) per claim, the difference None for an untestable
-    claim (which is no member of the family). A claim whose Holm-adjusted p-value is at most
-    ``level`` is "held" if the observed difference has the claimed sign, else "opposite"; the
-    rest are "not shown". Returns (verdict, adjusted p-value or None) in the input order.
+
+def _word(diff: float, direction: str, smallest_effect: float) -> str:
+    if abs(diff) < smallest_effect:
+        return "negligible"
+    return "held" if (diff < 0.0) == (direction == "lower") else "opposite"
+
+
+def judge_family(
+    comparisons: Sequence[Comparison | None],
+    level: float = FAMILY_LEVEL,
+    seed: int = BOOTSTRAP_SEED,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+) -> list[Verdict]:
+    """Judge a family of directional claims with Holm's correction and a least effect that matters.
+
+    Per claim (None, or fewer than :data:`MIN_SAMPLES` values on a side: *untestable*):
+
+    * both sides without spread (every run the same path, so every figure the same): the
+      difference is exact. *negligible* if smaller than its least effect, else *held* or
+      *opposite* by its sign; no p-value, and no member of the Holm family.
+    * otherwise the percentile bootstrap of mean(a) - mean(b) (:func:`bootstrap_difference`)
+      and its two-sided ASL p, Holm-adjusted over the family's bootstrapped claims. Adjusted p
+      above ``level``: *not shown*. At most ``level``: *negligible* if the estimate is smaller
+      than the least effect, else *held* or *opposite*.
+
+    The bootstrap's p has its own Monte Carlo error. A p whose Holm-adjusted value could fall on
+    either side of ``level`` within :data:`MC_MARGIN_SE` standard errors is computed again with
+    four times the resamples, up to :data:`MAX_RESAMPLES`; one still that close is *not shown*
+    and flagged ``borderline``. So the seed of the bootstrap (``seed``) is very unlikely to move a
+    verdict: only a p within a few of these errors of the margin's edge could.
     """
-    for _, direction in tests:
-        _check_direction(direction)
-    members = [i for i, (diff, _) in enumerate(tests) if diff is not None]
-    adjusted = holm_adjusted([tests[i][0].p_value for i in members])  # type: ignore[union-attr]
-    out: list[tuple[str, float | None]] = [("untestable", None)] * len(tests)
-    for i, p_holm in zip(members, adjusted):
-        diff, direction = tests[i]
-        assert diff is not None
-        if p_holm > level or diff.mean == 0.0:
-            out[i] = ("not shown", p_holm)
+    verdicts: list[Verdict | None] = [None] * len(comparisons)
+    members: list[int] = []
+    for i, comparison in enumerate(comparisons):
+        if comparison is None or min(len(comparison.a), len(comparison.b)) < MIN_SAMPLES:
+            smallest = 0.0 if comparison is None else comparison.smallest_effect
+            verdicts[i] = Verdict("untestable", None, None, None, 0, False, smallest)
+            continue
+        _check_direction(comparison.direction)
+        a, b = np.asarray(comparison.a, dtype=float), np.asarray(comparison.b, dtype=float)
+        if _no_spread(a) and _no_spread(b):
+            mean = float(a[0] - b[0])
+            exact = Difference(mean, mean, mean, 0.95)
+            none = abs(mean) <= 1e-9 * max(1.0, abs(float(a[0])), abs(float(b[0])))
+            word = "negligible" if none else _word(mean, comparison.direction, comparison.smallest_effect)
+            verdicts[i] = Verdict(word, exact, None, None, 0, True, comparison.smallest_effect)
+            continue
+        members.append(i)
+    counts = {i: resamples for i in members}
+    diffs = {i: _bootstrap(comparisons[i], counts[i], seed) for i in members}
+    while True:
+        p = [diffs[i].p_value for i in members]
+        errors = [_p_error(diffs[i].p_value, counts[i]) for i in members]
+        adjusted = holm_adjusted(p)
+        low = holm_adjusted([max(0.0, x - MC_MARGIN_SE * e) for x, e in zip(p, errors)])
+        high = holm_adjusted([min(1.0, x + MC_MARGIN_SE * e) for x, e in zip(p, errors)])
+        unsure = [i for i, lo, hi in zip(members, low, high) if lo <= level < hi]
+        again = [i for i in unsure if counts[i] < MAX_RESAMPLES]
+        if not again:
+            break
+        for i in again:
+            counts[i] = min(MAX_RESAMPLES, 4 * counts[i])
+            diffs[i] = _bootstrap(comparisons[i], counts[i], seed)
+    for i, p_holm, error in zip(members, adjusted, _holm_errors(p, errors)):
+        comparison, diff = comparisons[i], diffs[i]
+        borderline = i in unsure
+        if borderline or p_holm > level or diff.mean == 0.0:
+            word = "not shown"
         else:
-            lower = diff.mean < 0.0
-            out[i] = ("held" if lower == (direction == "lower") else "opposite", p_holm)
+            word = _word(diff.mean, comparison.direction, comparison.smallest_effect)
+        verdicts[i] = Verdict(
+            word,
+            diff,
+            p_holm,
+            error,
+            counts[i],
+            False,
+            comparison.smallest_effect,
+            borderline,
+        )
+    return verdicts  # type: ignore[return-value]
+
+
+def _holm_errors(pvalues: Sequence[float], errors: Sequence[float]) -> list[float]:
+    """The Monte Carlo error of each Holm-adjusted p: that of the claim whose scaled p sets it
+    (Holm's running maximum), scaled as it is, in the input order."""
+    m = len(pvalues)
+    order = sorted(range(m), key=lambda i: (pvalues[i], i))
+    out = [0.0] * m
+    best, best_error = -1.0, 0.0
+    for rank, i in enumerate(order):
+        scaled = min(1.0, (m - rank) * float(pvalues[i]))
+        if scaled > best:
+            best, best_error = scaled, min(1.0, (m - rank) * errors[i])
+        out[i] = best_error
     return out
+
+
+def _bootstrap(comparison: Comparison, resamples: int, seed: int) -> Difference:
+    diff = bootstrap_difference(comparison.a, comparison.b, resamples=resamples, seed=seed)
+    assert diff is not None
+    return diff
+
+
+def judge(comparison: Comparison, seed: int = BOOTSTRAP_SEED) -> Verdict:
+    """One claim as a family of its own (no multiplicity correction)."""
+    return judge_family([comparison], seed=seed)[0]
 
 
 @dataclass(frozen=True)
@@ -199,7 +317,11 @@ class Ratio:
 
 
 def bootstrap_ratio(
-    a: Sequence[float], b: Sequence[float], level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES
+    a: Sequence[float],
+    b: Sequence[float],
+    level: float = 0.95,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
 ) -> Ratio | None:
     """Percentile bootstrap of mean(a) / mean(b), the two samples resampled independently (the
     same resamples as :func:`bootstrap_difference`). None when either sample is empty."""
@@ -208,7 +330,7 @@ def bootstrap_ratio(
         return None
     if y.mean() == 0.0:
         return Ratio(None, None, None, level)
-    means_x, means_y = _resampled_means(x, y, resamples)
+    means_x, means_y = _resampled_means(x, y, resamples, seed)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratios = np.where(means_y == 0.0, np.inf, means_x / np.where(means_y == 0.0, 1.0, means_y))
     tail = (1.0 - level) / 2.0

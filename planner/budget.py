@@ -37,6 +37,7 @@ class Budget:
     free_cells: int
     route_moves: int  # fewest moves from start to goal; -1 if the goal cannot be reached
     derived: tuple[str, ...]  # the fields taken from the map rather than given
+    capped: bool = False  # the derived max_episodes was cut at max_derived_episodes
 
     def to_dict(self) -> dict:
         return {**dataclasses.asdict(self), "derived": list(self.derived)}
@@ -54,12 +55,15 @@ def map_budget(world: World, config: PlannerConfig) -> Budget:
     free = int((~world.obstacles).sum())
     moves = route_moves(world)
     derived = []
+    capped = False
     max_steps, max_episodes = config.max_steps, config.max_episodes
     if max_steps == 0:
         max_steps = max(MIN_EPISODE_STEPS, math.ceil(config.steps_per_free_cell * free))
         derived.append("max_steps")
     if max_episodes == 0:
         max_episodes = math.ceil(config.episodes_per_move * max(MIN_ROUTE_MOVES, moves))
+        if config.max_derived_episodes and max_episodes > config.max_derived_episodes:
+            max_episodes, capped = config.max_derived_episodes, True
         derived.append("max_episodes")
     return Budget(
         max_steps=min(max_steps, MAX_COUNT),
@@ -67,4 +71,5 @@ def map_budget(world: World, config: PlannerConfig) -> Budget:
         free_cells=free,
         route_moves=moves,
         derived=tuple(derived),
+        capped=capped,
     )

@@ -31,6 +31,7 @@ MIN_TEMPERATURE = 1e-300
 MAX_REWARD = 1e6
 
 _PROBABILITY = Bound(0.0, 1.0, "a probability")
+_SHARE = Bound(0.0, 1.0, "a share of the episode budget")
 _FACTOR = Bound(0.0, 1.0, "a factor per episode", low_open=True)
 _TEMPERATURE = Bound(
     MIN_TEMPERATURE,
@@ -57,9 +58,10 @@ class PlannerConfig:
     """Hyper-parameters of the grid learners (CQL, SARSA, NNQL, IQL) and their rewards."""
 
     protocol: str = _f(
-        "settled",
-        "training protocol (exploration and stop rule), see planner/protocols.py: settled, paper, factorial, "
-        "constant, or NAME@K with window K; sets the protocol's fields, which explicit options override",
+        "anneal",
+        "training protocol (exploration, budget and stop rule), see planner/protocols.py: anneal, settled, "
+        "paper, factorial, constant, or NAME@K with window K; sets the protocol's fields, which explicit "
+        "options override",
     )
     state: Literal["cell", "cell_heading"] = _f(
         "cell", "learner state: the grid cell (the paper's) or the cell plus the previous move"
@@ -82,10 +84,11 @@ class PlannerConfig:
         ),
     )
     epsilon: float = _f(1.0, "exploration probability of the first episode (Alg. 3)", _PROBABILITY)
-    epsilon_schedule: Literal["harmonic", "factorial", "constant", "exponential"] = _f(
-        "constant",
-        "epsilon in episode i: harmonic eps/i, factorial (Alg. 3's 'eps = eps/i' applied cumulatively), "
-        "constant, exponential eps * epsilon_decay^(i-1)",
+    epsilon_schedule: Literal["anneal", "harmonic", "factorial", "constant", "exponential"] = _f(
+        "anneal",
+        "epsilon in episode i: anneal (epsilon until anneal_start of the budget, linear to epsilon_min by "
+        "anneal_end, then epsilon_min), harmonic eps/i, factorial (Alg. 3's 'eps = eps/i' applied "
+        "cumulatively), constant, exponential eps * epsilon_decay^(i-1)",
     )
     epsilon_decay: float = _f(
         0.995, "exponential schedule: epsilon is multiplied by this after every episode", _FACTOR
@@ -93,8 +96,26 @@ class PlannerConfig:
     epsilon_min: float = _f(
         0.0, "exploration floor: epsilon never falls below this (0: exploration may die)", _PROBABILITY
     )
+    anneal_start: float = _f(
+        0.4,
+        "anneal schedules: the share of the episode budget explored at epsilon (and tau) before they fall",
+        _SHARE,
+    )
+    anneal_end: float = _f(
+        0.8,
+        "anneal schedules: the share of the budget by which epsilon is at epsilon_min and tau at "
+        "temperature_min; the rest of the budget is the greedy tail",
+        _SHARE,
+    )
     temperature: float = _f(2.0, "Boltzmann temperature tau of the first episode (Eq. 4)", _TEMPERATURE)
-    temperature_decay: float = _f(0.9, "tau is multiplied by this after every episode (annealing)", _FACTOR)
+    temperature_schedule: Literal["anneal", "episode"] = _f(
+        "anneal",
+        "tau in episode i: anneal (tau until anneal_start of the budget, geometric to temperature_min by "
+        "anneal_end, as epsilon's anneal) or episode (tau * temperature_decay^(i-1))",
+    )
+    temperature_decay: float = _f(
+        0.9, "temperature_schedule episode: tau is multiplied by this after every episode", _FACTOR
+    )
     temperature_min: float = _f(0.05, "tau never falls below this", _TEMPERATURE)
     heuristic_tries: int = _f(
         3,
@@ -140,14 +161,21 @@ class PlannerConfig:
     )
     max_episodes: int = _f(
         0,
-        "a run that has not converged after this many episodes stops, unconverged (0: from the map, "
-        "episodes_per_move per move of the start-goal route, planner/budget.py)",
+        "the episode budget: a run stops after this many episodes, or earlier if its stop rule fires (0: from "
+        "the map, episodes_per_move per move of the start-goal route, planner/budget.py)",
         _AUTO_COUNT,
     )
     episodes_per_move: float = _f(
-        200.0,
+        400.0,
         "max_episodes 0: episodes allowed per move of the route from start to goal (at least 25 moves)",
         _PER_UNIT,
+    )
+    max_derived_episodes: int = _f(
+        20_000,
+        "max_episodes 0: at most this many episodes however long the route (0: no cap); the anneal protocol "
+        "caps at 20,000, twice the paper's worlds, where uniform exploration's long episodes on a large map "
+        "would cost minutes for nothing (docs/planner.md, 'Budgets')",
+        Bound(0, MAX_COUNT, "0 is no cap; 10 M is far past any run", whole=True),
     )
     max_steps: int = _f(
         0,
@@ -163,16 +191,24 @@ class PlannerConfig:
         "K: converged once the greedy path reaches the goal unchanged K episodes running",
         Bound(1, MAX_COUNT, "episodes, at most the largest count", whole=True),
     )
-    stop_rule: Literal["path", "path_values", "return"] = _f(
-        "path_values",
-        "converged when, K episodes running: path = the same goal-reaching greedy path; path_values = that and "
-        "no Q entry at its states moved more than value_tolerance; return = the greedy path's discounted "
-        "return (an evaluation rollout) stayed within value_tolerance",
+    stop_rule: Literal["path", "path_values", "return", "none"] = _f(
+        "none",
+        "none = train the whole budget (judged by the oracle, optimum_tolerance); or stop early, converged, "
+        "when K episodes running: path = the same goal-reaching greedy path; path_values = that and no Q entry "
+        "at its states moved more than value_tolerance; return = the greedy path's discounted return (an "
+        "evaluation rollout) stayed within value_tolerance",
     )
     value_tolerance: float = _f(
         0.05,
         "stop rules path_values and return: the largest change allowed within the window (reward units)",
         Bound(0.0, MAX_REWARD, "in reward units, at most the largest reward", low_open=True),
+    )
+
+    optimum_tolerance: float = _f(
+        0.01,
+        "the oracle: a greedy path whose return is within this share of its learner's own exact optimum "
+        "counts as optimal (episodes_to_optimal: the first episode from which it stays so to the end)",
+        Bound(0.0, 1.0, "a share of the optimum's return", low_open=True),
     )
 
     def validate(self) -> PlannerConfig:
@@ -187,6 +223,12 @@ class PlannerConfig:
                 refusal = bound.message("--" + item.name.replace("_", "-"), getattr(self, item.name))
                 if refusal:
                     raise ConfigError(refusal)
+        annealed = "anneal" in (self.epsilon_schedule, self.temperature_schedule)
+        if annealed and self.anneal_end < self.anneal_start:
+            raise ConfigError(
+                f"--anneal-end {self.anneal_end:g} is before --anneal-start {self.anneal_start:g}: the anneal "
+                "phase must end after it starts (give --anneal-end at least --anneal-start)"
+            )
         return self
 
     @property

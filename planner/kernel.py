@@ -50,9 +50,10 @@ N_HEURISTIC = 3  # Alg. 1 offers three actions towards the goal
 #: or ``starts`` ran out.
 DONE, PAUSED, NEED_STARTS = 0, 1, 2
 
-#: ``stop_rule`` codes, in the order of PlannerConfig's choices.
-STOP_RULES = ("path", "path_values", "return")
-RULE_PATH, RULE_PATH_VALUES, RULE_RETURN = 0, 1, 2
+#: ``stop_rule`` codes, in the order of PlannerConfig's choices. ``none`` (a fixed budget) tracks
+#: the greedy path as ``path`` does, for progress, but never stops a run before its last episode.
+STOP_RULES = ("path", "path_values", "return", "none")
+RULE_PATH, RULE_PATH_VALUES, RULE_RETURN, RULE_NONE = 0, 1, 2, 3
 
 #: The state of a run between two calls of :func:`train_run` (one record).
 CARRY = np.dtype(
@@ -456,6 +457,7 @@ def train_run(
     updates,
     carry,
     curve,
+    returns,
     path,
     tracked,
     reference_rows,
@@ -475,8 +477,10 @@ def train_run(
     :data:`STOP_RULES` code). The uniforms: ``table`` (:func:`planner.stream.jumps` of the
     run's stream, one map per column of a step's row) and ``stream_row`` [2] (uint64, updated
     in place: the stream's state before the next step's row, its high and low halves). Updated in place: ``q`` [n_obs, 8], ``updates`` (per pair),
-    ``carry`` (:data:`CARRY`), ``curve`` [max_episodes] (moves per episode), ``path`` [F] (the
-    greedy path of the last episode). Scratch: ``tracked`` [F], ``reference_rows`` [F, 8],
+    ``carry`` (:data:`CARRY`), ``curve`` [max_episodes] (moves per episode), ``returns``
+    [max_episodes] (the discounted return of the greedy path after each episode under the
+    learner's reward, NaN where it does not reach the goal: the oracle's input,
+    :mod:`planner.oracle`), ``path`` [F] (the greedy path of the last episode). Scratch: ``tracked`` [F], ``reference_rows`` [F, 8],
     ``reference_counts`` [F, 8] (int64), ``visited`` [F] (all False), ``cumulative`` [8].
     """
     run = carry[0]
@@ -562,8 +566,9 @@ def train_run(
         curve[episode - 1] = steps
         length = greedy_full_path(q, obs_of_full, next_full, is_goal, start_full, path, visited)
         found = length >= 0
+        value = discounted_return(reward, next_full, path, length, gamma) if found else 0.0
+        returns[episode - 1] = value if found else np.nan
         if stop_rule == RULE_RETURN:
-            value = discounted_return(reward, next_full, path, length, gamma) if found else 0.0
             same = found and run.has_reference and abs(value - run.reference_return) <= tolerance
             if not same:
                 run.has_reference = found
@@ -586,7 +591,7 @@ def train_run(
         else:
             run.since_episode = episode
             run.count = 1 if found else 0
-        converged = run.count >= window
+        converged = run.count >= window and stop_rule != RULE_NONE
         if converged and stop_rule == RULE_PATH_VALUES:
             converged = _retested(updates, obs_of_full, legal, path, length, reference_counts)
         if converged or episode == max_episodes:
@@ -653,6 +658,7 @@ def warm_up() -> None:
         np.zeros(q.shape, dtype=np.int64),
         new_carry(),
         np.zeros(2, dtype=np.int64),
+        np.zeros(2),
         np.zeros(n_full, dtype=np.int64),
         np.zeros(n_full, dtype=np.int64),
         np.zeros((n_full, N_ACTIONS)),

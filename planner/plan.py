@@ -14,11 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from iqlsim.planner.algorithms import get_algorithm
-from iqlsim.planner.config import ALGORITHMS, REFERENCES, PlannerConfig
+from iqlsim.planner.algorithms import LEARNERS, get_algorithm
+from iqlsim.planner.config import REFERENCES, PlannerConfig
 from iqlsim.planner.metrics import path_metrics
 from iqlsim.planner.model import GridModel, build_model
 from iqlsim.planner.optimum import Optimum, learner_optimum, path_regret
+from iqlsim.planner.oracle import oracle
 from iqlsim.planner.protocols import PROTOCOL_FIELDS
 from iqlsim.planner.reference import reference_path
 from iqlsim.planner.train import RunSpec, TrainProgress, TrainResult, train_batch
@@ -26,7 +27,7 @@ from iqlsim.worlds import World
 from iqlsim.worlds.frames import world_frame
 from iqlsim.worlds.world import portable_source
 
-ALL_ALGOS = ALGORITHMS + REFERENCES
+ALL_ALGOS = LEARNERS + REFERENCES
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,7 @@ class PlanResult:
     metrics: dict[str, float | int] | None
     gaps: dict[str, float] | None
     regret: dict[str, Any] | None  # against the exact optimum of the learner's own MDP
+    oracle: dict[str, Any] | None  # when it reached that optimum, and its regret curve (planner.oracle)
     config: dict[str, Any]  # the budget filled in (planner.budget)
     budget: dict[str, Any]  # the budget and what it was derived from
     steps_per_episode: tuple[int, ...] = field(repr=False)
@@ -62,6 +64,7 @@ class PlanResult:
             "seed": self.seed,
             "protocol": self.protocol,
             "state": self.state,
+            "plan_found": bool(self.waypoints),
             "converged": self.converged,
             "episodes": self.episodes,
             "episodes_trained": self.episodes_trained,
@@ -73,6 +76,7 @@ class PlanResult:
             "metrics": self.metrics,
             "gaps": self.gaps,
             "regret": self.regret,
+            "oracle": self.oracle,
             "config": self.config,
             "budget": self.budget,
             "steps_per_episode": list(self.steps_per_episode),
@@ -132,9 +136,16 @@ def _result(
             "length_over_shortest_cells": metrics["length_cells"] - refs.shortest["length_cells"],
             "cost_over_optimal": metrics["cost"] - refs.optimal["cost"],
         }
-    regret = None
+    regret = judged = None
     if optimum is not None:
         regret = path_regret(optimum, model, tuple(path) or None).to_dict()
+    if optimum is not None and trained is not None:
+        judged = oracle(
+            trained.greedy_returns, trained.steps_per_episode, optimum.value_start, config.optimum_tolerance
+        )
+        if config.stop_rule == "none":  # a fixed budget: converged is the oracle's verdict
+            converged = judged.reached_optimal
+            episodes = judged.episodes_to_optimal if converged else episodes_trained
     return PlanResult(
         world=world.name,
         world_file=portable_source(world.source),
@@ -153,6 +164,7 @@ def _result(
         metrics=metrics,
         gaps=gaps,
         regret=regret,
+        oracle=None if judged is None else judged.to_dict(),
         config=config.to_dict(),
         budget=model.budget.to_dict(),
         steps_per_episode=curve,

@@ -23,9 +23,39 @@ def n_uniforms(heuristic_tries: int) -> int:
     return U_TRIES + heuristic_tries
 
 
-def epsilon_at(episode: int, epsilon: float, schedule: str, floor: float = 0.0, decay: float = 1.0) -> float:
+def anneal_phases(n_episodes: int, start_fraction: float, end_fraction: float) -> tuple[int, int]:
+    """The ``anneal`` schedules' phases in episodes: epsilon (and tau) hold their first value
+    through episode ``start``, fall to their floor by episode ``end``, and hold it after (the
+    greedy tail). ``start <= end <= n_episodes``."""
+    start = round(start_fraction * n_episodes)
+    end = max(start, round(end_fraction * n_episodes))
+    return start, min(end, n_episodes)
+
+
+def _anneal_fraction(episode: int, phases: tuple[int, int]) -> float:
+    """How far into the anneal phase ``episode`` is: 0 up to its start, 1 from its end."""
+    start, end = phases
+    if episode <= start:
+        return 0.0
+    if episode >= end:
+        return 1.0
+    return (episode - start) / (end - start)
+
+
+def epsilon_at(
+    episode: int,
+    epsilon: float,
+    schedule: str,
+    floor: float = 0.0,
+    decay: float = 1.0,
+    phases: tuple[int, int] = (0, 0),
+) -> float:
     """Alg. 3's ``eps = eps / i`` for episode ``i`` (1-based) under the chosen reading, never
-    below ``floor`` (an exploration floor keeps exploring after the schedule has decayed)."""
+    below ``floor`` (an exploration floor keeps exploring after the schedule has decayed).
+    ``anneal``: ``epsilon`` through ``phases[0]``, linear to ``floor`` by ``phases[1]``
+    (:func:`anneal_phases`), then ``floor``."""
+    if schedule == "anneal":
+        return max(floor, epsilon + (floor - epsilon) * _anneal_fraction(episode, phases))
     return max(floor, _scheduled_epsilon(episode, epsilon, schedule, decay))
 
 
@@ -44,9 +74,48 @@ def _scheduled_epsilon(episode: int, epsilon: float, schedule: str, decay: float
     return value
 
 
-def temperature_at(episode: int, temperature: float, decay: float, minimum: float) -> float:
-    """Eq. 4's tau, annealed geometrically per episode and floored."""
+def temperature_at(
+    episode: int,
+    temperature: float,
+    decay: float,
+    minimum: float,
+    schedule: str = "episode",
+    phases: tuple[int, int] = (0, 0),
+) -> float:
+    """Eq. 4's tau. ``episode``: annealed geometrically per episode (x ``decay``) and floored.
+    ``anneal``: ``temperature`` through ``phases[0]``, geometric to ``minimum`` by ``phases[1]``,
+    then ``minimum`` (the same phases as epsilon's ``anneal``)."""
+    if schedule == "anneal":
+        if temperature <= minimum:
+            return minimum
+        return max(minimum, temperature * (minimum / temperature) ** _anneal_fraction(episode, phases))
     return max(minimum, temperature * decay ** (episode - 1))
+
+
+def schedules(config, n_episodes: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """epsilon and tau of episodes 1..n (``config.max_episodes`` unless given), as the
+    configuration's schedules give them (the plain loop and the kernel read the same arrays)."""
+    n = config.max_episodes if n_episodes is None else n_episodes
+    phases = anneal_phases(config.max_episodes, config.anneal_start, config.anneal_end)
+    episodes = range(1, n + 1)
+    epsilon = [
+        epsilon_at(
+            i, config.epsilon, config.epsilon_schedule, config.epsilon_min, config.epsilon_decay, phases
+        )
+        for i in episodes
+    ]
+    tau = [
+        temperature_at(
+            i,
+            config.temperature,
+            config.temperature_decay,
+            config.temperature_min,
+            config.temperature_schedule,
+            phases,
+        )
+        for i in episodes
+    ]
+    return np.array(epsilon, dtype=np.float64), np.array(tau, dtype=np.float64)
 
 
 def boltzmann_weights(q: np.ndarray, tau: np.ndarray) -> np.ndarray:

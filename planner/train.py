@@ -30,6 +30,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache, partial
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
@@ -38,7 +39,7 @@ from iqlsim.planner import kernel
 from iqlsim.planner.algorithms import get_algorithm, initial_q_table
 from iqlsim.planner.fastexp import temperature_scale
 from iqlsim.planner.model import N_HEADINGS, NO_HEADING, GridModel
-from iqlsim.planner.selection import epsilon_at, n_uniforms, temperature_at
+from iqlsim.planner.selection import n_uniforms, schedules
 from iqlsim.planner.stream import jumps, stream_start
 from iqlsim.workers import WorkerLost, map_in_workers
 
@@ -70,6 +71,9 @@ class TrainResult:
     total_steps: int
     path_cells: tuple[tuple[int, int], ...] | None  # the final greedy path, None if it fails
     steps_per_episode: tuple[int, ...] = field(repr=False)
+    #: The discounted return of the greedy path after each episode, under the learner's own
+    #: reward and gamma; None where it does not reach the goal (planner.oracle reads it).
+    greedy_returns: tuple[float | None, ...] = field(repr=False, default=())
 
 
 class EpisodeStarts:
@@ -123,8 +127,8 @@ class ConvergenceTracker:
     ``path_values`` also needs every entry of the Q rows at the path's states (all actions, so an
     alternative still being learned counts) to stay within ``tolerance`` of the window's first;
     ``return`` compares the greedy path's discounted return, within ``tolerance`` of the window's
-    first (equally good paths are one result). A greedy path that fails to reach the goal never
-    counts.
+    first (equally good paths are one result); ``none`` (a fixed budget) counts as ``path`` does
+    but never declares a run converged. A greedy path that fails to reach the goal never counts.
     """
 
     def __init__(self, window: int, rule: str = "path", tolerance: float = 0.0):
@@ -171,7 +175,7 @@ class ConvergenceTracker:
             self.path, self.since_episode, self.count = path, episode, 1 if path is not None else 0
             self._reference = reference if path is not None else None
             self._counts = None if tested is None or path is None else tested[0].copy()
-        if self.count < self.window:
+        if self.count < self.window or self.rule == "none":
             return False
         if tested is None:
             return True
@@ -191,21 +195,28 @@ def greedy_evaluation(
     config,
     updates: np.ndarray | None = None,
 ):
-    """After an episode: the greedy path (cells, or None), what the stop rule compares (Q rows
-    or return), and for path_values the path states' update counts and legal moves."""
+    """After an episode: the greedy path (cells, or None), its discounted return under
+    ``reward`` (NaN if it fails), what the stop rule compares (Q rows, or the return itself for
+    ``return``), and for path_values the path states' update counts and legal moves."""
     full_path = greedy_full_path(model, q_table, obs_of_full)
     if full_path is None:
-        return None, None, None, None
+        return None, float("nan"), None, None, None
     path = tuple(f // N_HEADINGS for f in full_path)
+    greedy_return = discounted_return(reward, model.next_full, full_path, config.gamma)
     rows = value = tested = None
     if config.stop_rule == "return":
-        value = discounted_return(reward, model.next_full, full_path, config.gamma)
+        value = greedy_return
     elif config.stop_rule == "path_values":
         states = np.asarray(full_path, dtype=np.int64)
         rows = q_table[obs_of_full[states]]  # the Q rows of the learner's states along the path
         if updates is not None:
             tested = (updates[obs_of_full[states]], model.legal[states // N_HEADINGS])
-    return path, rows, value, tested
+    return path, greedy_return, rows, value, tested
+
+
+def returns_tuple(values) -> tuple[float | None, ...]:
+    """Greedy returns as TrainResult keeps them: floats, None for a path that fails (NaN)."""
+    return tuple(None if value != value else value for value in np.asarray(values, dtype=float).tolist())
 
 
 def discounted_return(
@@ -311,25 +322,32 @@ def kernel_tables(model: GridModel, algo: str) -> KernelTables:
     )
 
 
+#: The configuration fields the per-episode schedules depend on.
+SCHEDULE_FIELDS = (
+    "epsilon",
+    "epsilon_schedule",
+    "epsilon_min",
+    "epsilon_decay",
+    "temperature",
+    "temperature_decay",
+    "temperature_min",
+    "temperature_schedule",
+    "anneal_start",
+    "anneal_end",
+    "max_episodes",
+)
+
+
+def _schedules(config) -> tuple[np.ndarray, np.ndarray]:
+    """epsilon, and Eq. 4's scale of tau (fastexp.temperature_scale), of every episode of a run
+    (:func:`planner.selection.schedules`; the kernel reads them, never writes)."""
+    return _schedules_of(tuple((name, getattr(config, name)) for name in SCHEDULE_FIELDS))
+
+
 @lru_cache(maxsize=64)
-def _schedules(
-    epsilon: float,
-    schedule: str,
-    floor: float,
-    decay: float,
-    temperature: float,
-    temperature_decay: float,
-    temperature_min: float,
-    n_episodes: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """epsilon, and Eq. 4's scale of tau (fastexp.temperature_scale), of episodes 1..n_episodes
-    (the kernel reads them, never writes)."""
-    episodes = range(1, n_episodes + 1)
-    tau = np.array([temperature_at(i, temperature, temperature_decay, temperature_min) for i in episodes])
-    return (
-        np.array([epsilon_at(i, epsilon, schedule, floor, decay) for i in episodes], dtype=np.float64),
-        temperature_scale(tau),
-    )
+def _schedules_of(fields: tuple) -> tuple[np.ndarray, np.ndarray]:
+    epsilon, tau = schedules(SimpleNamespace(**dict(fields)))
+    return epsilon, temperature_scale(tau)
 
 
 def train_run_with_q(
@@ -346,16 +364,7 @@ def train_run_with_q(
     algorithm = get_algorithm(spec.algo)
     if tables is None:
         tables = kernel_tables(model, spec.algo)
-    epsilon, scale = _schedules(
-        config.epsilon,
-        config.epsilon_schedule,
-        config.epsilon_min,
-        config.epsilon_decay,
-        config.temperature,
-        config.temperature_decay,
-        config.temperature_min,
-        config.max_episodes,
-    )
+    epsilon, scale = _schedules(config)
     row_hi, row_lo, increment = stream_start(spec.seed)
     table = jumps(increment, n_uniforms(config.heuristic_tries))
     episode_starts = EpisodeStarts(model, spec.seed)
@@ -367,6 +376,7 @@ def train_run_with_q(
     carry = kernel.new_carry()
     stream_row = np.array([row_hi, row_lo])
     curve = np.zeros(config.max_episodes, dtype=np.int64)
+    returns = np.empty(config.max_episodes)
     n_full = model.n_full
     # The kernel writes these before it reads them (no need to clear them; on a big map the
     # clearing costs more than short runs train): the greedy path, the tracked path, its rows.
@@ -407,6 +417,7 @@ def train_run_with_q(
             updates,
             carry,
             curve,
+            returns,
             path,
             tracked,
             reference_rows,
@@ -437,6 +448,7 @@ def train_run_with_q(
         total_steps=int(run["total_steps"]),
         path_cells=_cells_xy(model, cells),
         steps_per_episode=tuple(curve[:episode].tolist()),
+        greedy_returns=returns_tuple(returns[:episode]),
     )
     return result, q
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from iqlsim.planner.algorithms import get_algorithm, initial_q_table
 from iqlsim.planner.model import N_HEADINGS
-from iqlsim.planner.selection import epsilon_at, n_uniforms, select_actions, temperature_at
+from iqlsim.planner.selection import n_uniforms, schedules, select_actions
 from iqlsim.planner.train import (
     DRAW_BLOCK_STEPS,
     EpisodeStarts,
@@ -25,6 +25,7 @@ from iqlsim.planner.train import (
     TrainResult,
     greedy_evaluation,
     make_tracker,
+    returns_tuple,
 )
 from iqlsim.planner.updates import q_learning_target, sarsa_target, step_size, td_step
 
@@ -49,20 +50,14 @@ def train_one_with_q(spec: RunSpec) -> tuple[TrainResult, np.ndarray]:
     tracker = make_tracker(config)
     starts = EpisodeStarts(model, spec.seed)
     curve: list[int] = []
+    returns: list[float] = []
     total_steps = 0
     step = 0
     draws = np.empty((DRAW_BLOCK_STEPS, width))
+    epsilon_by_episode, tau_by_episode = schedules(config)
     for episode in range(1, config.max_episodes + 1):
-        epsilon = np.array(
-            [
-                epsilon_at(
-                    episode, config.epsilon, config.epsilon_schedule, config.epsilon_min, config.epsilon_decay
-                )
-            ]
-        )
-        tau = np.array(
-            [temperature_at(episode, config.temperature, config.temperature_decay, config.temperature_min)]
-        )
+        epsilon = epsilon_by_episode[episode - 1 : episode]
+        tau = tau_by_episode[episode - 1 : episode]
         state = starts.next()
         pending = None  # SARSA: (obs, action, reward) waiting for the next action
         steps = 0
@@ -108,7 +103,10 @@ def train_one_with_q(spec: RunSpec) -> tuple[TrainResult, np.ndarray]:
             if done or steps >= config.max_steps:
                 break
         curve.append(steps)
-        path, rows, value, tested = greedy_evaluation(model, q, obs_of_full, reward, config, updates)
+        path, greedy_return, rows, value, tested = greedy_evaluation(
+            model, q, obs_of_full, reward, config, updates
+        )
+        returns.append(greedy_return)
         converged = tracker.update(episode, path, rows, value, tested)
         if converged or episode == config.max_episodes:
             result = TrainResult(
@@ -120,6 +118,7 @@ def train_one_with_q(spec: RunSpec) -> tuple[TrainResult, np.ndarray]:
                 total_steps=total_steps,
                 path_cells=None if path is None else tuple(model.cell_xy(c) for c in path),
                 steps_per_episode=tuple(curve),
+                greedy_returns=returns_tuple(returns),
             )
             return result, q
     raise AssertionError("unreachable: the loop returns at max_episodes")

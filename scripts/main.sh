@@ -17,7 +17,8 @@ out=${IQLSIM_OUT:-runs/main}
 # The main job's choices, each unless the extra arguments give it (a list option may be given once).
 defaults=()
 [[ " $* " == *" --world "* ]] || defaults+=(--world two_walls)
-[[ " $* " == *" --protocols "* ]] || defaults+=(--protocols settled,paper)
+[[ " $* " == *" --protocols "* ]] || defaults+=(--protocols anneal,paper)
+[[ " $* " == *" --robot "* || " $* " == *" --robots "* ]] || defaults+=(--robot burger)
 .venv/bin/iqlsim compare "${defaults[@]}" --runs 10 --simulate --out "$out" "$@"
 echo "report: $out/report.md"
 if [[ " $* " != *" --runs "* ]]; then

@@ -3,7 +3,7 @@
     .venv/bin/python scripts/maps_report.py [--runs 3] [--out docs/results/maps]
 
 Each shared map (the ROS and MovingAI imports, with the cell sizes the import test uses) is
-planned by CQL, NNQL, SARSA and IQL under the default protocol (``settled``) and the paper's
+planned by CQL, NNQL, SARSA and IQL under the early-stop protocol ``settled`` and the paper's
 (``paper``), and by CQL and NNQL under ``settled`` with exploring starts (``--exploring-starts
 1``), with the budgets derived from the map (planner/budget.py). SARSA and IQL run one seed
 under ``settled``, where they do not converge by design (docs/planner.md), with their full

@@ -105,7 +105,8 @@ def plan_from_dict(data: object, world: World, source: str, sha256: str | None =
     if len(cells) < 2:
         raise SimError(
             f"{source}: the plan has {len(cells)} waypoint(s), nothing to drive "
-            f"(the planner found no path{'' if data['converged'] else ' and did not converge'}; plan again)"
+            "(plan_found: false: the learner's greedy path did not reach the goal, 'iqlsim plan' exited 4; plan "
+            "again with a longer budget, another --algo or --algo optimal)"
         )
     if len(centres) != len(cells):
         raise SimError(

@@ -83,7 +83,7 @@ def test_an_unconverged_plan_says_so_and_records_its_regret(tmp_path, small_worl
     # SARSA under the settled protocol explores uniformly and never settles (docs/planner.md).
     out = tmp_path / "out"
     args = ["plan", "--world", str(small_world), "--algo", "sarsa", "--max-episodes", "50"]
-    assert main([*args, "--out", str(out)]) == 0
+    assert main([*args, "--protocol", "settled", "--out", str(out)]) in (0, 4)
     record = json.loads((out / "plan.json").read_text())
     assert record["protocol"] == "settled+max_episodes=50" and not record["converged"]
     assert record["regret"]["optimum_return"] > 0 and record["regret"]["optimal"] is False
@@ -274,7 +274,7 @@ def test_compare_simulate_adds_physics_and_is_independent_of_jobs(tmp_path):
     total = runs[0]["physics"]["default"]["torque_rms_nm"]["total"]
     assert float(rows[0]["physics.default.torque_rms_nm.total"]) == total
     report = (tmp_path / "a" / "report.md").read_text()
-    assert "## Physics check" in report and "IQL needs less torque than CQL" in report
+    assert "## Physics check" in report and "less torque (RMS)" in report
     for name in (
         "driven_paths_tiny_cell.png",
         "snapshot_tiny_cell_iql.png",
@@ -395,42 +395,82 @@ def test_compare_progress_counts_runs_on_stderr_and_changes_no_output(
     assert shown.out.replace(str(tmp_path / "a"), "X") == hushed.out.replace(str(tmp_path / "b"), "X")
     progress = [line for line in shown.err.splitlines() if "training:" in line]
     assert progress and all(line.startswith("iqlsim compare: training: ") for line in progress)
-    assert "; cql seed 0 on small (cell, settled+max_episodes=60): episode " in shown.err
+    assert "; cql seed 0 on small (cell, anneal+max_episodes=60): episode " in shown.err
     assert progress[-1].startswith("iqlsim compare: training: 4/4 runs done, ")
-    # SARSA does not settle under the settled protocol: both runs say so, quiet or not.
-    hint = "iqlsim compare: 2 of 2 sarsa runs under settled+max_episodes=60 did not converge; SARSA does not settle"
-    assert hint in shown.err and "--protocols paper" in shown.err
+    # One SARSA run ends the budget short of its optimum: the line says so, quiet or not.
+    hint = (
+        "iqlsim compare: 1 of 2 sarsa runs under anneal+max_episodes=60 did not reach their own optimum; they "
+        "ended their budget short of their own exact optimum; SARSA's on-policy values"
+    )
+    assert hint in shown.err and "--algo cql" in shown.err
     assert [line for line in hushed.err.splitlines() if "training" in line] == []
     assert hint in hushed.err
+
+
+@pytest.mark.parametrize(
+    ("options", "head", "expected"),
+    [
+        (
+            ["--algo", "cql", "--protocol", "settled", "--max-episodes", "40"],
+            "did not converge",
+            "it stopped at its limit of 40 episodes: raise --max-episodes, or leave it 0",
+        ),
+        (
+            ["--algo", "iql", "--protocol", "settled", "--max-episodes", "20"],
+            "did not converge",
+            "IQL does not settle under the 'settled' protocol, by design",
+        ),
+        (
+            ["--algo", "iql", "--max-episodes", "30"],
+            "did not reach its own optimum",
+            "after its 30-episode budget its greedy path is 1.03% below its own exact optimum",
+        ),
+    ],
+)
+def test_an_unconverged_plan_ends_with_a_hint_on_stderr(
+    tmp_path, small_world, capsys, options, head, expected
+):
+    code = main(["plan", "--world", str(small_world), *options, "--quiet", "--out", str(tmp_path / "o")])
+    assert code == 0, capsys.readouterr().err
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"iqlsim plan: the run {head}; ")
+    assert expected in lines[0] and "did not converge" not in captured.out.replace("did not converge in", "")
 
 
 @pytest.mark.parametrize(
     ("options", "expected"),
     [
         (
-            ["--algo", "cql", "--max-episodes", "3"],
-            "it stopped at its limit of 3 episodes: raise --max-episodes, or leave it 0",
+            ["--algo", "cql", "--protocol", "settled", "--max-episodes", "3"],
+            "cql trained 3 episodes under protocol 'settled+max_episodes=3'",
         ),
         (
-            ["--algo", "cql", "--max-episodes", "20", "--max-steps", "3"],
-            "of its 20 episodes were cut at 3 moves: raise --max-steps",
-        ),
-        (
-            ["--algo", "iql", "--max-episodes", "20"],
-            "IQL does not settle under the 'settled' protocol, by design",
+            ["--algo", "cql", "--protocol", "settled", "--max-episodes", "20", "--max-steps", "3"],
+            "20 of its episodes were cut at 3 moves (raise --max-steps",
         ),
         (
             ["--algo", "sarsa", "--protocol", "paper", "--max-episodes", "2"],
-            "--episodes-per-move (now 40 per move",
+            "SARSA's values follow its own exploring moves",
         ),
     ],
 )
-def test_an_unconverged_plan_ends_with_a_hint_on_stderr(tmp_path, small_world, capsys, options, expected):
-    assert main(["plan", "--world", str(small_world), *options, "--quiet", "--out", str(tmp_path / "o")]) == 0
-    captured = capsys.readouterr()
-    lines = captured.err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("iqlsim plan: the run did not converge; ")
-    assert expected in lines[0] and "did not converge" not in captured.out.replace("did not converge in", "")
+@pytest.mark.parametrize("command", ["plan", "run"])
+def test_a_learner_with_no_plan_exits_4_with_one_line_and_a_marked_plan(
+    tmp_path, small_world, capsys, options, expected, command
+):
+    out = tmp_path / "o"
+    scale = ["--cell-size", "1"]  # room for the default robot, which 'run' drives
+    assert main([command, "--world", str(small_world), *scale, *options, "--quiet", "--out", str(out)]) == 4
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"iqlsim {command}: no plan: ") and expected in err[0]
+    assert "--max-episodes, now" in err[0] or "--max-steps" in err[0] or "SARSA" in err[0]
+    record = json.loads((out / "plan.json").read_text())
+    assert record["plan_found"] is False and record["waypoints"] == [] and record["metrics"] is None
+    assert not (out / "sim.json").exists()  # run drives nothing
+    # simulate refuses the marked plan in one line, exit 2, naming why
+    assert main(["simulate", "--plan", str(out / "plan.json"), "--out", str(tmp_path / "s")]) == 2
+    assert "plan_found: false" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("command", ["plan", "run", "compare"])

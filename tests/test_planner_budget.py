@@ -1,5 +1,7 @@
 """Issue 8: training budgets follow the map (planner/budget.py)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from helpers import SMALL, TRAP
@@ -25,7 +27,12 @@ def test_a_large_map_is_not_cut_at_a_thousand_moves():
     budget = map_budget(world, PlannerConfig())
     free = int((~world.obstacles).sum())
     assert budget.max_steps == 8 * free > 100_000
-    assert budget.max_episodes == 200 * budget.route_moves
+    config = PlannerConfig()
+    assert budget.max_episodes == min(
+        config.episodes_per_move * budget.route_moves, config.max_derived_episodes
+    )
+    uncapped = map_budget(world, dataclasses.replace(config, max_derived_episodes=0))
+    assert uncapped.max_episodes == config.episodes_per_move * budget.route_moves > 20_000
     assert budget.derived == ("max_steps", "max_episodes")
     assert build_model(world, PlannerConfig()).config.max_steps == budget.max_steps
 

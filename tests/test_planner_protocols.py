@@ -14,14 +14,25 @@ from iqlsim.planner.train import ConvergenceTracker
 from iqlsim.worlds import resolve_world
 
 
-def test_the_default_configuration_is_the_settled_protocol_as_documented():
+def test_the_default_configuration_is_the_anneal_protocol_as_documented():
     config = PlannerConfig()
-    assert config == protocol_config("settled") and config.protocol == "settled"
-    # docs/planner.md's table: epsilon 1 in every episode, path_values, K = 30, tolerance 0.05
+    assert config == protocol_config("anneal") and config.protocol == "anneal"
+    # docs/planner.md's table: epsilon 1, then linear to 0 between 40% and 80% of the budget,
+    # IQL's temperature annealed over the same phase, no stop rule (the oracle judges).
+    assert (config.epsilon, config.epsilon_schedule, config.epsilon_min) == (1.0, "anneal", 0.0)
+    assert (config.anneal_start, config.anneal_end, config.temperature_schedule) == (0.4, 0.8, "anneal")
+    assert config.stop_rule == "none" and config.optimum_tolerance == 0.01
+    # The budget follows the map: 400 episodes per route move, 10,000 on routes under 25 moves.
+    assert (config.max_episodes, config.episodes_per_move, config.max_steps) == (0, 400.0, 0)
+    assert map_budget(resolve_world("two_walls"), config).max_episodes == 10_000
+
+
+def test_the_settled_protocol_is_the_early_stop_as_documented():
+    config = protocol_config("settled")
+    # epsilon 1 in every episode, path_values, K = 30, tolerance 0.05, 200 episodes per move
     assert (config.epsilon, config.epsilon_schedule, config.stop_rule) == (1.0, "constant", "path_values")
     assert (config.convergence_window, config.value_tolerance) == (30, 0.05)
-    # The budget follows the map: 200 episodes per route move, 5000 on routes under 25 moves.
-    assert (config.max_episodes, config.episodes_per_move, config.max_steps) == (0, 200.0, 0)
+    assert config.episodes_per_move == 200.0
     assert map_budget(resolve_world("two_walls"), config).max_episodes == 5000
 
 
@@ -47,6 +58,16 @@ def test_a_window_suffix_and_explicit_overrides():
     config = protocol_config("paper@50", alpha=0.3)
     assert config.convergence_window == 50 and config.alpha == 0.3 and config.protocol == "paper@50"
     assert parse_protocol("settled") == ("settled", None)
+    assert parse_protocol("anneal@5") == ("anneal", 5)
+
+
+def test_the_anneal_protocol_never_stops_a_run_early():
+    # A fixed budget: the run trains every episode even where its greedy path settled at once.
+    result = plan(SMALL, "nnql", 0, protocol_config("anneal", max_episodes=40))
+    assert result.episodes_trained == 40 and len(result.steps_per_episode) == 40
+    # converged is the oracle's verdict, and episodes its episode
+    assert result.converged == result.oracle["reached_optimal"]
+    assert result.episodes == (result.oracle["episodes_to_optimal"] if result.converged else 40)
 
 
 @pytest.mark.parametrize("spec", ["greedy", "paper@", "paper@x", "paper@0", ""])
@@ -112,7 +133,7 @@ def test_a_window_completes_only_once_every_legal_move_at_the_path_was_retested(
 def test_iql_under_the_settled_protocol_is_not_declared_converged_on_untried_moves():
     # Alg. 2 only tries the moves towards the goal, so the others are never re-tested: without
     # the guard the window filled within a few dozen episodes on an unvalued path.
-    result = plan(SMALL, "iql", 0, dataclasses.replace(PlannerConfig(), max_episodes=300))
+    result = plan(SMALL, "iql", 0, protocol_config("settled", max_episodes=300))
     assert not result.converged
 
 

@@ -10,6 +10,7 @@ from iqlsim.planner.selection import (
     U_EXPLORE,
     U_TRIES,
     U_UNIFORM,
+    anneal_phases,
     boltzmann_probabilities,
     epsilon_at,
     greedy_random_ties,
@@ -140,3 +141,62 @@ def test_temperature_anneals_geometrically_to_its_floor():
     assert temperature_at(3, 2.0, 0.5, 0.1) == 0.5
     assert temperature_at(50, 2.0, 0.5, 0.1) == 0.1
     assert math.isclose(temperature_at(2, 2.0, 0.9, 0.1), 1.8)
+
+
+# -- the anneal schedules (the default protocol): their corners ----------------------------
+
+
+@pytest.mark.parametrize(
+    ("n", "start", "end", "expected"),
+    [(10_000, 0.4, 0.8, (4000, 8000)), (10, 0.0, 1.0, (0, 10)), (7, 0.5, 0.5, (4, 4)), (3, 1.0, 1.0, (3, 3))],
+)
+def test_anneal_phases_in_episodes(n, start, end, expected):
+    assert anneal_phases(n, start, end) == expected
+
+
+@pytest.mark.parametrize(
+    ("episode", "expected"),
+    [
+        (1, 1.0),  # the first episode explores fully
+        (4000, 1.0),  # the last of the explore phase
+        (4001, 1.0 - 1 / 4000),  # the first step down
+        (6000, 0.5),  # halfway through the anneal phase
+        (8000, 0.0),  # the anneal phase ends at the floor
+        (8001, 0.0),  # the greedy tail
+        (10_000, 0.0),  # the last episode
+    ],
+)
+def test_anneal_epsilon_at_its_corners(episode, expected):
+    phases = anneal_phases(10_000, 0.4, 0.8)
+    assert epsilon_at(episode, 1.0, "anneal", 0.0, phases=phases) == pytest.approx(expected, abs=1e-15)
+
+
+def test_anneal_epsilon_falls_to_its_floor_not_below():
+    phases = anneal_phases(100, 0.2, 0.6)
+    values = [epsilon_at(i, 0.8, "anneal", 0.1, phases=phases) for i in range(1, 101)]
+    assert values[0] == 0.8 and values[-1] == 0.1 and min(values) == 0.1
+    assert all(a >= b for a, b in zip(values, values[1:]))  # never rises
+
+
+def test_an_anneal_phase_of_no_length_steps_straight_to_the_floor():
+    phases = anneal_phases(10, 0.5, 0.5)
+    assert [epsilon_at(i, 1.0, "anneal", 0.0, phases=phases) for i in (5, 6)] == [1.0, 0.0]
+
+
+def test_anneal_temperature_is_geometric_over_the_same_phase():
+    phases = anneal_phases(100, 0.4, 0.8)
+    assert temperature_at(40, 2.0, 0.9, 0.05, "anneal", phases) == 2.0
+    assert temperature_at(60, 2.0, 0.9, 0.05, "anneal", phases) == pytest.approx(math.sqrt(2.0 * 0.05))
+    assert temperature_at(80, 2.0, 0.9, 0.05, "anneal", phases) == pytest.approx(0.05)
+    assert temperature_at(100, 2.0, 0.9, 0.05, "anneal", phases) == 0.05
+    assert temperature_at(50, 0.01, 0.9, 0.05, "anneal", phases) == 0.05  # a start below the floor
+
+
+def test_the_schedules_arrays_follow_the_configuration():
+    from iqlsim.planner.config import PlannerConfig
+    from iqlsim.planner.selection import schedules
+
+    config = PlannerConfig(max_episodes=10)
+    epsilon, tau = schedules(config)
+    assert epsilon.tolist() == [epsilon_at(i, 1.0, "anneal", 0.0, phases=(4, 8)) for i in range(1, 11)]
+    assert tau[0] == 2.0 and tau[-1] == 0.05 and epsilon.shape == tau.shape == (10,)

@@ -6,22 +6,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from iqlsim.report import (
+from iqlsim.claims import (
     PAIRWISE_CLAIMS,
     claim_block,
-    claims,
     claims_table,
-    csv_rows,
-    optimum_summary,
-    optimum_table,
     p_value,
-    paper_table_1,
-    report,
-    table_1,
     verdict_matrix,
     verdict_matrix_data,
 )
-from iqlsim.stats import claim_verdict, mean_sd
+from iqlsim.convergence import optimum_summary, optimum_table
+from iqlsim.report import csv_rows, paper_table_1, report, table_1
+from iqlsim.stats import Comparison, judge, mean_sd
 
 
 def grid_run(algo, seed, episodes, turns_90, length, clearance, converged=True, world="two_walls"):
@@ -58,8 +53,20 @@ def runs_from(iql, cql):
     ]
 
 
+#: The four claims the old single-claim summary tested, by the claims table's labels.
+FOUR = (
+    "fewer episodes",
+    "fewer 90° turns",
+    "safer: larger mean clearance",
+    "longer path (cells, diagonal √2)",
+)
+
+
 def claim_lines(runs):
-    return claims(runs, "two_walls", "cell", ["cql", "iql"]).splitlines()
+    """IQL against CQL: the four claims' cells of the claims table (vs CQL)."""
+    block = claim_block(runs, "paper", "two_walls", "cell", ["cql", "iql"])
+    rows = table_rows(claims_table(block))
+    return [rows[label][0] for label in FOUR]
 
 
 def test_claims_held_when_iql_is_clearly_better():
@@ -73,7 +80,7 @@ def test_claims_held_when_iql_is_clearly_better():
         for _ in range(20)
     ]
     lines = claim_lines(runs_from(iql, cql))
-    assert len(lines) == 4 and all("**held**" in line for line in lines)
+    assert len(lines) == 4 and all(line.startswith("**held**") for line in lines)
 
 
 def test_claims_opposite_and_not_shown():
@@ -81,13 +88,13 @@ def test_claims_opposite_and_not_shown():
     same = [(100 + rng.normal(), 2 + rng.normal(), 18 + rng.normal(), 1.5) for _ in range(20)]
     worse = [(v[0] + 50, v[1], v[2], v[3]) for v in same]  # IQL needs 50 more episodes
     lines = claim_lines(runs_from(worse, same[::-1]))
-    assert "the opposite held" in lines[0]
-    assert "**not shown**" in lines[1]
+    assert lines[0].startswith("**opposite**")
+    assert lines[1].startswith("**not shown**")
 
 
 def test_one_run_per_side_cannot_test_a_claim():
     lines = claim_lines(runs_from([(100, 0, 20, 2)], [(150, 3, 17, 1)]))
-    assert all("could not be tested" in line for line in lines)
+    assert all(line.startswith("untestable") for line in lines)
 
 
 def test_unconverged_runs_enter_no_figure():
@@ -227,13 +234,13 @@ def test_snapshot_captions_say_what_the_report_says_and_no_seed_for_an_exact_ref
 
 
 def test_claim_verdict_directions():
-    low, high = [1.0, 1.1, 0.9, 1.05], [5.0, 5.1, 4.9, 5.2]
-    assert claim_verdict(low, high, "lower")[0] == "held"
-    assert claim_verdict(low, high, "higher")[0] == "opposite"
-    assert claim_verdict(low, low[::-1], "lower")[0] == "not shown"
-    assert claim_verdict([1.0], high, "lower") == ("untestable", None)
+    low, high = (1.0, 1.1, 0.9, 1.05), (5.0, 5.1, 4.9, 5.2)
+    assert judge(Comparison(low, high, "lower", 0.5)).word == "held"
+    assert judge(Comparison(low, high, "higher", 0.5)).word == "opposite"
+    assert judge(Comparison(low, low[::-1], "lower", 0.5)).word == "not shown"
+    assert judge(Comparison((1.0,), high, "lower", 0.5)).word == "untestable"
     with pytest.raises(ValueError):
-        claim_verdict(low, high, "smaller")
+        judge(Comparison(low, high, "smaller", 0.5))
 
 
 def test_csv_rows_flatten_per_wheel_physics():
@@ -490,14 +497,32 @@ def test_optimum_summary_counts_near_optimal_and_failed_paths():
         "",
     )
     table = optimum_table(runs)
-    assert "| paper | IQL (two_walls, cell) | 4 | 3/4 | 3/4 | 2/4 (50%) | 1/4 (25%) |" in table
+    # results without an oracle: the final path's share within 1% and exactly, then how many reach
+    assert "| paper | IQL (two_walls, cell) | 2/4 (final path) | 1/4 (final path) | – | – | 3/4 |" in table
     assert "| IQL |" not in table  # the compare test counts Table 1's IQL rows
+
+
+def test_optimum_summary_reads_the_oracle_when_the_runs_have_one():
+    values = iql_values(3)
+    runs = [full_run("cql", s, values[s], regret=regret(0.0, optimal=True)) for s in range(3)]
+    for seed, (episode, exact) in enumerate([(100, 120), (200, None), (None, None)]):
+        runs[seed]["oracle"] = {
+            "reached_optimal": episode is not None,
+            "episodes_to_optimal": episode,
+            "moves_to_optimal": None if episode is None else 1000 * episode,
+            "reached_exact_optimal": exact is not None,
+            "episodes_to_exact_optimal": exact,
+        }
+    (row,) = optimum_summary(runs)
+    assert (row["reached_optimal"], row["reached_exact"], row["oracle_runs"]) == (2, 1, 3)
+    assert row["episodes_to_optimal"] == pytest.approx((125.0, 150.0, 175.0))
+    assert "| 2/3 (67%) | 1/3 | 150 [125, 175] | 150,000 [125,000, 175,000] |" in optimum_table(runs)
 
 
 def test_optimum_summary_of_only_failed_paths_has_no_means():
     (row,) = optimum_summary([full_run("sarsa", 0, iql_values(1)[0], regret=regret(None))])
     assert row["within_1pct"] == 0 and row["mean_regret"] is None and row["mean_relative_regret"] is None
-    assert "| n/a | n/a |" in optimum_table([full_run("sarsa", 0, iql_values(1)[0], regret=regret(None))])
+    assert "| 0/1 | n/a |" in optimum_table([full_run("sarsa", 0, iql_values(1)[0], regret=regret(None))])
 
 
 # -- the whole report --------------------------------------------------------------------------
@@ -510,8 +535,11 @@ def test_report_of_one_protocol_keeps_table_1_and_adds_every_section():
         runs, [("two_walls", "")], ["cell"], ["cql", "sarsa", "iql"], "iqlsim compare", figure_5=True
     )
     assert text.count("| IQL |") == 1 and "175.8" in text and "Claims" in text
-    assert "Holm–Bonferroni over the 16 verdicts of this table" in text
-    assert "## Robustness" in text and "## Own optimum" in text and "figure_5a.png" in text
+    assert "Holm–Bonferroni over the 16 bootstrapped verdicts of this table" in text
+    assert (
+        "## Robustness" in text and "## Convergence against ground truth" in text and "figure_5a.png" in text
+    )
+    assert text.index("## The verdicts at a glance") < text.index("| IQL |")  # the verdicts first
     assert "Protocol `" not in text  # no protocol in the headings with one protocol
     assert text == report(
         runs, [("two_walls", "")], ["cell"], ["cql", "sarsa", "iql"], "iqlsim compare", figure_5=True
@@ -526,14 +554,14 @@ def test_report_groups_several_protocols():
     assert text.count("| IQL |") == 2
     assert "## Protocol `paper`: cell states" in text and "## Protocol `constant`: cell states" in text
     assert "### two_walls (protocol `constant`)" in text
-    assert "## Own optimum" not in text and "figure_5a.png" not in text
+    assert "## Convergence against ground truth" not in text and "figure_5a.png" not in text
     only = report(runs, [("two_walls", "")], ["cell"], ["cql", "iql"], "x", protocols=["constant"])
     assert only.count("| IQL |") == 1 and "`paper`" not in only
 
 
 def test_claims_table_without_iql_or_baselines_says_why():
     runs = [r for r in synthetic_runs({"cql": "worse"}) if r["algo"] == "cql"]
-    assert "no converged IQL run" in claims_table(
+    assert "no IQL run here counts" in claims_table(
         claim_block(runs, "paper", "two_walls", "cell", ["cql", "iql"])
     )
     assert "run at least one" in claims_table(claim_block(runs, "paper", "two_walls", "cell", ["iql"]))

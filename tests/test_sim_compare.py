@@ -90,8 +90,8 @@ def test_report_says_held_when_the_interval_excludes_zero_in_the_claimed_directi
         cql_clearance=0.10 + 0.01 * rng.standard_normal(30),
     )
     section = physics_report_section(runs)
-    claims = [line for line in section.splitlines() if line.startswith("- ")]
-    assert len(claims) == 3 and all("**held**" in line for line in claims)
+    claims = _claim_row(section, "CQL")
+    assert len(claims) == 3 and all(cell.startswith("**held**") for cell in claims)
     assert "| IQL | 30/30 |" in section and "| CQL | 30/30 |" in section
 
 
@@ -104,9 +104,36 @@ def test_report_says_not_shown_when_the_planners_cannot_be_told_apart_and_revers
         iql_clearance=0.10 + 0.01 * rng.standard_normal(30),
         cql_clearance=0.30 + 0.01 * rng.standard_normal(30),
     )
-    claims = [line for line in physics_report_section(runs).splitlines() if line.startswith("- ")]
-    assert "**not shown**" in claims[0] and "**not shown**" in claims[1]
-    assert "the opposite held" in claims[2]
+    claims = _claim_row(physics_report_section(runs), "CQL")
+    assert claims[0].startswith("**not shown**") and claims[1].startswith("**not shown**")
+    assert claims[2].startswith("**opposite**")
+
+
+def test_a_real_difference_below_the_least_that_matters_is_negligible():
+    rng = np.random.default_rng(4)
+    base = 0.020 + 0.0001 * rng.standard_normal(30)
+    runs = fake_runs(
+        iql_torque=base * 0.98,  # 2% less torque: real (tiny spread), below the 5% that matters
+        cql_torque=base,
+        iql_clearance=0.105 + 0.0005 * rng.standard_normal(30),  # 5 mm more: below 1 cm
+        cql_clearance=0.100 + 0.0005 * rng.standard_normal(30),
+    )
+    claims = _claim_row(physics_report_section(runs), "CQL")
+    assert claims[0].startswith("**negligible**") and claims[2].startswith("**negligible**")
+
+
+def test_identical_paths_are_a_deterministic_difference_not_an_interval():
+    runs = fake_runs([0.010] * 10, [0.020] * 10, [0.30] * 10, [0.10] * 10)
+    claims = _claim_row(physics_report_section(runs), "CQL")
+    assert all("deterministic" in cell and "[" not in cell for cell in claims)
+    assert claims[0].startswith("**held**") and claims[2].startswith("**held**")
+
+
+def _claim_row(section: str, baseline: str) -> list[str]:
+    """The cells of the physical claims table's row of IQL against ``baseline``."""
+    rows = [line for line in section.splitlines() if line.startswith(f"| {baseline} | ")]
+    claims = [row for row in rows if "**" in row]
+    return [cell.strip() for cell in claims[-1].strip("|").split("|")[1:]] if claims else []
 
 
 def test_report_is_deterministic_and_cannot_test_without_cql():
@@ -114,7 +141,7 @@ def test_report_is_deterministic_and_cannot_test_without_cql():
     runs = fake_runs(rng.random(5), rng.random(5), rng.random(5), rng.random(5))
     assert physics_report_section(runs) == physics_report_section(runs)
     only_iql = [run for run in runs if run["algo"] == "iql"]
-    assert "could not be tested" in physics_report_section(only_iql)
+    assert "claims on room" not in physics_report_section(only_iql)  # no baseline: no claims table
 
 
 def test_bootstrap_interval_brackets_the_difference():

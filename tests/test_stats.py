@@ -6,13 +6,13 @@ import pytest
 
 from iqlsim.stats import (
     BOOTSTRAP_RESAMPLES,
-    Difference,
+    Comparison,
     bootstrap_difference,
     bootstrap_p_value,
     bootstrap_ratio,
-    family_verdicts,
     holm,
     holm_adjusted,
+    judge_family,
 )
 
 
@@ -62,31 +62,66 @@ def test_p_value_agrees_with_the_interval_in_a_borderline_case():
     assert (diff.p_value < 0.05) == (diff.high < 0.0)
 
 
-def diff(mean, p):
-    return Difference(mean, mean - 1.0, mean + 1.0, 0.95, p)
+def _normal(mean, sd, n, seed):
+    import numpy as np
+
+    return tuple(mean + sd * np.random.default_rng(seed).standard_normal(n))
 
 
-def test_family_verdicts_use_holm_and_the_sign():
-    tests = [
-        (diff(-2.0, 0.001), "lower"),  # rejected, claimed sign: held
-        (diff(+2.0, 0.001), "lower"),  # rejected, other sign: opposite
-        (diff(+2.0, 0.03), "higher"),  # third of four: 0.03 * 2 > 0.05, not shown
-        (None, "higher"),  # untestable, not a member of the family
-        (diff(+0.1, 0.6), "higher"),
+def test_judge_family_uses_holm_the_sign_and_the_least_effect():
+    comparisons = [
+        Comparison(_normal(0.0, 1.0, 30, 1), _normal(2.0, 1.0, 30, 2), "lower", 0.5),  # held
+        Comparison(_normal(2.0, 1.0, 30, 3), _normal(0.0, 1.0, 30, 4), "lower", 0.5),  # opposite
+        Comparison(_normal(0.0, 0.01, 30, 5), _normal(0.1, 0.01, 30, 6), "lower", 0.5),  # real, too small
+        None,  # untestable, not a member of the family
+        Comparison(_normal(0.0, 1.0, 30, 7), _normal(0.0, 1.0, 30, 8), "higher", 0.5),  # not shown
     ]
-    verdicts = family_verdicts(tests, 0.05)
-    assert [v for v, _ in verdicts] == ["held", "opposite", "not shown", "untestable", "not shown"]
-    assert [p for _, p in verdicts] == [
-        pytest.approx(0.004),
-        pytest.approx(0.004),
-        pytest.approx(0.06),
-        None,
-        pytest.approx(0.6),
-    ]
-    # alone in its family the third claim holds
-    assert family_verdicts([tests[2]])[0] == ("held", 0.03)
+    verdicts = judge_family(comparisons)
+    assert [v.word for v in verdicts] == ["held", "opposite", "negligible", "untestable", "not shown"]
+    assert verdicts[3].p_holm is None and verdicts[3].difference is None
+    # Holm over the four bootstrapped claims: the smallest p times 4 at least
+    assert verdicts[0].p_holm >= 4 * verdicts[0].difference.p_value - 1e-12
     with pytest.raises(ValueError):
-        family_verdicts([(diff(1.0, 0.01), "smaller")])
+        judge_family([Comparison((1.0, 2.0), (3.0, 4.0), "smaller", 0.1)])
+
+
+def test_samples_without_spread_give_an_exact_difference_outside_the_family():
+    verdicts = judge_family(
+        [
+            Comparison((1.0,) * 30, (1.2,) * 30, "lower", 0.1),
+            Comparison((1.0,) * 30, (1.05,) * 30, "lower", 0.1),
+            Comparison((1.0,) * 5, (1.0,) * 5, "lower", 0.1),
+        ]
+    )
+    assert [v.word for v in verdicts] == ["held", "negligible", "negligible"]
+    assert all(v.deterministic and v.p_holm is None for v in verdicts)
+    assert verdicts[0].difference.mean == pytest.approx(-0.2)
+    assert verdicts[0].difference.low == verdicts[0].difference.high == verdicts[0].difference.mean
+
+
+def test_a_p_value_near_the_level_gets_more_resamples_and_a_stable_verdict():
+    # a difference whose bootstrap p sits near 0.05: its verdict must not depend on the seed
+    import numpy as np
+
+    rng = np.random.default_rng(11)
+    a = tuple(0.635 + rng.standard_normal(30))
+    b = tuple(rng.standard_normal(30))
+    words, resamples = set(), set()
+    for seed in range(5):
+        verdict = judge_family([Comparison(a, b, "higher", 0.0)], seed=seed)[0]
+        words.add(verdict.word)
+        resamples.add(verdict.resamples)
+        assert verdict.mc_error is not None and verdict.mc_error < 0.01
+    assert len(words) == 1
+    assert max(resamples) > BOOTSTRAP_RESAMPLES  # it was near enough to need more
+
+
+def test_the_bootstrap_seed_moves_intervals_not_far():
+    a, b = _normal(1.0, 1.0, 30, 1), _normal(0.0, 1.0, 30, 2)
+    first = bootstrap_difference(a, b, seed=1)
+    second = bootstrap_difference(a, b, seed=2)
+    assert first.mean == second.mean and first.low != second.low
+    assert abs(first.low - second.low) < 0.05
 
 
 def test_ratio_of_known_samples():

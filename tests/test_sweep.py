@@ -402,3 +402,22 @@ def test_a_run_that_hits_the_wall_clock_limit_is_a_failed_run_not_a_result(tmp_p
     outcome = attempt(tasks[0])
     assert outcome.record is None and "WallClockExceeded" in outcome.error
     assert "--retry-failed" in outcome.error  # so that the store holds it as failed, to run again
+
+
+def test_a_sweep_without_protocols_trains_the_default_and_stores_the_oracle(tmp_path):
+    spec = _spec(
+        tmp_path,
+        "maps: [tiny.yaml]\nplanners: [cql, cql+eq3+alg4]\nseeds: 2\nplanner:\n  max_episodes: 200\n",
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--jobs", "1", "--quiet"]) == 0
+    learners = [json.loads(r) for r in _records(out)]
+    learners = [r for r in learners if r["algo"] not in ("shortest", "optimal")]
+    assert {r["algo"] for r in learners} == {"cql", "cql+eq3+alg4"}  # an ablation variant sweeps too
+    for record in learners:
+        assert record["protocol"].startswith("anneal") and record["episodes_trained"] == 200
+        oracle = record["oracle"]
+        assert record["converged"] == oracle["reached_optimal"]
+        assert oracle["curve"]["episodes"][-1] == 200
+    report = (out / "report.md").read_text()
+    assert "anneal" in report

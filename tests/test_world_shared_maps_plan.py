@@ -51,7 +51,7 @@ SETTLED_NEEDS_EXPLORING_STARTS = {"maze-32-32-2"}
 
 
 @pytest.mark.parametrize("algo", ["cql", "nnql"])
-def test_cql_and_nnql_converge_on_every_shared_map_under_the_default_protocol(imported, algo):
+def test_cql_and_nnql_converge_on_every_shared_map_under_the_settled_protocol(imported, algo):
     requests = [
         PlanRequest(
             world,
@@ -85,7 +85,7 @@ TEST_EPISODES = {"depot": 300}
 
 @pytest.mark.parametrize("algo", ["sarsa", "iql"])
 def test_sarsa_and_iql_plan_every_shared_map_under_the_paper_protocol(imported, algo):
-    """They do not settle under the default protocol (docs/planner.md); under the paper's they
+    """They do not settle under the settled protocol (docs/planner.md); under the paper's they
     stop when exploration dies. Every map plans within its budget; where the final greedy path
     does not reach the goal the run says so (not converged, no waypoints)."""
     requests = [

@@ -41,12 +41,20 @@ from iqlsim.physics import (
     simulate_runs,
     snapshot_alt,
 )
+from iqlsim.planner.algorithms import LEARNERS
 from iqlsim.planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError
 from iqlsim.planner.plan import PlanRequest, plan_many
 from iqlsim.planner.protocols import PROTOCOLS, parse_protocol
-from iqlsim.plots import figure_5a, figure_5b, learning_curves_figure
+from iqlsim.plots import figure_5a, figure_5b, learning_curves_figure, regret_curves_figure
 from iqlsim.progress import BatchProgress, batch_hint, progress_mode, unconverged_reason
-from iqlsim.report import FIGURE_5A_FILE, FIGURE_5B_FILE, csv_rows, report
+from iqlsim.report import (
+    FIGURE_5A_FILE,
+    FIGURE_5B_FILE,
+    REGRET_FIGURE,
+    REGRET_MOVES_FIGURE,
+    csv_rows,
+    report,
+)
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.fit import robot_world, scaled
 from iqlsim.sim.path_file import read_path
@@ -99,7 +107,7 @@ def _split(text: str, option: str, allowed: tuple[str, ...], check=None) -> list
 
 def run(args: argparse.Namespace) -> int:
     out = check_out_dir(args.out)
-    algos = _split(args.algos, "--algos", ALGORITHMS)
+    algos = _split(args.algos, "--algos", LEARNERS)
     states = _split(args.state, "--state", STATE_MODELS)
     worlds = [resolve_world(spec) for spec in world_specs(args.world)]
     names = [w.name for w in worlds]
@@ -182,9 +190,10 @@ def warn_unconverged_runs(runs: list[dict], stream=None) -> None:
     groups = Counter((r["algo"], r["protocol"], unconverged_reason(r)) for r in runs)
     for (algo, protocol, reason), count in groups.items():
         if reason is not None:
+            what = "reach their own optimum" if reason == "short" else "converge"
             print(
                 f"iqlsim compare: {count} of {totals[(algo, protocol)]} {algo} runs under {protocol} did not "
-                f"converge; {batch_hint(reason, algo)}",
+                f"{what}; {batch_hint(reason, algo)}",
                 file=stream,
             )
 
@@ -195,7 +204,21 @@ def write_report_files(
     """results.json (with the command that made it), results.csv, the figures and report.md
     (written last, so a report never describes files that are not there yet)."""
     names = [name for name, _ in world_pairs]
-    text = report(runs, world_pairs, states, algos, command, sections, protocols=protocols, figure_5=True)
+    summary = [s for s in sections if s.startswith("## The paper's physical claims")]
+    rest = [s for s in sections if s not in summary]
+    regrets = any(r.get("oracle") for r in runs)
+    text = report(
+        runs,
+        world_pairs,
+        states,
+        algos,
+        command,
+        rest,
+        protocols=protocols,
+        figure_5=True,
+        summary_sections=summary,
+        regret_figures=regrets,
+    )
     header, rows = csv_rows(runs)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
@@ -219,6 +242,10 @@ def write_report_files(
         **figure_files(FIGURE_5A_FILE, encode_figure(figure_5a(runs, names, states, algos))),
         **figure_files(FIGURE_5B_FILE, encode_figure(figure_5b(runs, names, states, algos))),
     }
+    if regrets:
+        for name, axis in ((REGRET_FIGURE, "episodes"), (REGRET_MOVES_FIGURE, "moves")):
+            figure = regret_curves_figure(runs, names, states, algos, axis)
+            files.update(figure_files(name, encode_figure(figure)))
     for name, picture in pictures.items():  # a rendered snapshot (RGB), or a figure's (PNG, SVG)
         files.update(
             figure_files(name, picture) if isinstance(picture, tuple) else {name: encode_png(picture)}
@@ -362,7 +389,8 @@ def register(subparsers) -> None:
         "--algos",
         action=_Once,
         default=",".join(ALGORITHMS),
-        help="comma-separated planners (default: all four)",
+        help="comma-separated learners (default: the paper's four); also the ablation's variants "
+        "(docs/planner.md, 'IQL taken apart'): " + ", ".join(LEARNERS[len(ALGORITHMS) :]),
     )
     parser.add_argument(
         "--runs",
@@ -389,9 +417,9 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--protocols",
         action=_Once,
-        default="settled",
+        default="anneal",
         help=f"comma-separated training protocols ({', '.join(PROTOCOLS)}; NAME@K sets the window K), "
-        "each a whole table (default: settled)",
+        "each a whole table (default: anneal)",
     )
     parser.add_argument(
         "--simulate",

@@ -8,13 +8,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from iqlsim.errors import NoPlan
 from iqlsim.io import check_out_dir, dumps_json, encode_png, write_files_atomic
 from iqlsim.options import add_options, from_args, seed
 from iqlsim.planner.config import REFERENCES, PlannerConfig
 from iqlsim.planner.plan import ALL_ALGOS, PlanResult, plan
 from iqlsim.planner.protocols import protocol_config, protocol_label
 from iqlsim.planner.train import TrainProgress
-from iqlsim.progress import RunProgress, warn_unconverged
+from iqlsim.progress import RunProgress, no_plan_hint, percent, warn_unconverged
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.fit import robot_world
 from iqlsim.worlds import World
@@ -104,8 +105,19 @@ def describe(record: dict[str, Any]) -> str:
         head += f"for {robot['name']}, {robot['clearance_needed_m']:g} m from obstacles" + (
             f" ({closed} cells too tight for it closed); " if closed else "; "
         )
+    oracle = record.get("oracle")
     if record["algo"] in REFERENCES:
         head += "exact Dijkstra reference; "
+    elif record["config"].get("stop_rule") == "none" and oracle is not None:
+        budget = f"its {record['episodes_trained']:,}-episode budget"
+        tolerance = percent(oracle["tolerance"])
+        if oracle["reached_optimal"]:
+            head += (
+                f"within {tolerance} of its own optimum from episode {oracle['episodes_to_optimal']:,} "
+                f"({oracle['moves_to_optimal']:,} moves) to the end of {budget}; "
+            )
+        else:
+            head += f"not within {tolerance} of its own optimum at the end of {budget}; "
     elif not record["converged"]:
         head += f"did not converge in {record['episodes_trained']} episodes; "
     else:
@@ -162,8 +174,15 @@ def run(args: argparse.Namespace) -> int:
     )
     print(describe(record))
     print(f"wrote {Path(args.out) / 'plan.json'} and plan.png")
+    check_plan_found(record)
     warn_unconverged("iqlsim plan", record)
     return 0
+
+
+def check_plan_found(record: dict[str, Any]) -> None:
+    """Raise :class:`NoPlan` (exit 4) when a learner's greedy path does not reach the goal."""
+    if not record["waypoints"]:
+        raise NoPlan(no_plan_hint(record))
 
 
 def register(subparsers) -> None:

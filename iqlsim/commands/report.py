@@ -13,6 +13,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
+from iqlsim.claims import TABLE_ORDER
 from iqlsim.errors import UsageError
 from iqlsim.io import check_out_dir, encode_figure
 from iqlsim.physics import (
@@ -24,8 +25,9 @@ from iqlsim.physics import (
     robots_of,
     snapshot_alt,
 )
-from iqlsim.planner.config import ALGORITHMS, REFERENCES
-from iqlsim.report import TABLE_ORDER, protocol_of
+from iqlsim.planner.algorithms import LEARNERS
+from iqlsim.planner.config import REFERENCES
+from iqlsim.records import protocol_of
 from iqlsim.worlds.inputs import InputError, load_json, read_bytes
 
 MAX_RESULTS_BYTES = 1 << 30
@@ -171,7 +173,9 @@ def run(args: argparse.Namespace) -> int:
     ]
     states = _first_seen(r["state"] for r in runs)
     present = {r["algo"] for r in runs if r["algo"] not in REFERENCES}
-    algos = [a for a in TABLE_ORDER if a in present] + sorted(present - set(ALGORITHMS))
+    # the paper's order, then the ablation's variants in the learner table's order, then the rest
+    known = [a for a in LEARNERS if a not in TABLE_ORDER]
+    algos = [a for a in (*TABLE_ORDER, *known) if a in present] + sorted(present - set(LEARNERS))
     protocols = _first_seen(protocol_of(r) for r in runs)
     sections: list[str] = []
     robots = robots_of(runs, extras.get("robots"))

@@ -104,7 +104,12 @@ def register(subparsers) -> None:
         "(as 'iqlsim simulate'); everything goes to --out.",
     )
     run.add_argument("--world", required=True, help="world file or bundled world name")
-    run.add_argument("--algo", required=True, help="planner: cql, sarsa, nnql, iql, shortest or optimal")
+    run.add_argument(
+        "--algo",
+        required=True,
+        help="planner: cql, sarsa, nnql, iql, an ablation variant (cql+eq3, ...: docs/planner.md), shortest or "
+        "optimal",
+    )
     run.add_argument(
         "--seed", type=seed, default=0, help="seed of the planner's random generator, >= 0 (default: 0)"
     )
@@ -247,15 +252,15 @@ def snapshot_caption(world: World, plan: Plan | DrivenPath, config: SimConfig, d
     """What a snapshot of this run says above the picture: the world, whose path (the planner,
     its seed unless it is an exact reference, and its state model; or the path file), the robot,
     and how the run ended."""
+    from iqlsim.planner.algorithms import algo_label
     from iqlsim.planner.config import REFERENCES
-    from iqlsim.report import ALGO_LABELS
     from iqlsim.sim.render import outcome_text
     from iqlsim.sim.robots import RobotError
 
     if isinstance(plan, DrivenPath):
         who = f"path {Path(plan.source).name} ({plan.fmt}, {len(plan.waypoints_m)} poses)"
     else:
-        label = ALGO_LABELS.get(plan.algo, plan.algo)
+        label = algo_label(plan.algo)
         seeded = " (exact reference)" if plan.algo in REFERENCES else f", seed {plan.seed}"
         who = f"{label}{seeded}, {plan.state} states"
     try:
@@ -366,7 +371,7 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 
 def run_plan_and_simulate(args: argparse.Namespace) -> int:
-    from iqlsim.commands.plan import describe, plan_with_progress, planner_config_from_args
+    from iqlsim.commands.plan import check_plan_found, describe, plan_with_progress, planner_config_from_args
     from iqlsim.progress import warn_unconverged
 
     # Every option is checked before planning starts, so a bad one costs no training time.
@@ -378,6 +383,7 @@ def run_plan_and_simulate(args: argparse.Namespace) -> int:
         "iqlsim run", world, args.algo, args.seed, planner_config, args.out, args.quiet, robot=config
     )
     print(describe(record))
+    check_plan_found(record)  # nothing to drive: exit 4, plan.json written and marked
     plan = read_plan(args.out / "plan.json", world)
     document = simulate_to_dir(world, plan, config, args.out, video=args.video)
     print(_summary(document, args.out))

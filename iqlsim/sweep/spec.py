@@ -7,7 +7,8 @@ A sweep file is a YAML mapping (docs/sweeps.md gives the keys and an example):
   range ``A-B``, a list, or ``all``), and optionally ``family`` (maps of one family are counted
   together in the report) and ``name``;
 * ``planners``, ``states``, ``protocols``, ``robots``: lists (defaults: the four learners,
-  ``cell``, ``settled``, and with ``simulate`` the ``default`` robot);
+  ``cell``, ``anneal``, and with ``simulate`` the ``default`` robot; ``planners`` may also name
+  the ablation's variants);
 * ``seeds``: a count, or ``{first: S, count: N}``; ``simulate``: drive every plan in pybullet;
 * ``cell_size``: metres a cell, or ``fit``, for the native worlds and MovingAI maps (as
   ``--cell-size``); ``planner`` and ``sim``: options of :class:`PlannerConfig` and
@@ -34,6 +35,7 @@ import numpy as np
 import yaml
 
 from iqlsim.errors import UsageError
+from iqlsim.planner.algorithms import LEARNERS
 from iqlsim.planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError, PlannerConfig
 from iqlsim.planner.protocols import PROTOCOLS, parse_protocol, protocol_config, protocol_label
 from iqlsim.sim.config import SimConfig
@@ -298,10 +300,10 @@ def parse_spec(text: str, path: str = "<text>") -> SweepSpec:
         )
     description = reader.scalar(value("description"), "description") if "description" in keys else ""
     planners = (
-        reader.items(value("planners"), "planners", ALGORITHMS) if "planners" in keys else list(ALGORITHMS)
+        reader.items(value("planners"), "planners", LEARNERS) if "planners" in keys else list(ALGORITHMS)
     )
     states = reader.items(value("states"), "states", STATE_MODELS) if "states" in keys else ["cell"]
-    protocols = reader.items(value("protocols"), "protocols") if "protocols" in keys else ["settled"]
+    protocols = reader.items(value("protocols"), "protocols") if "protocols" in keys else ["anneal"]
     for item, protocol in zip(_nodes(value("protocols")), protocols):
         if "+" in protocol:
             raise reader.fail(

@@ -13,21 +13,17 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 
+from iqlsim.claims import BASELINES, PAIRWISE_CLAIMS, TABLE_ORDER, claim_block
 from iqlsim.physics import CLAIMS as PHYSICAL_CLAIMS
 from iqlsim.physics import metric_value as physics_value
+from iqlsim.physics import physics_claims
+from iqlsim.planner.algorithms import algo_label
 from iqlsim.planner.config import REFERENCES
-from iqlsim.report import (
-    ALGO_LABELS,
-    BASELINES,
-    PAIRWISE_CLAIMS,
-    TABLE_ORDER,
-    claim_block,
-    csv_rows,
-    protocol_of,
-)
-from iqlsim.stats import claim_verdict, mean_sd
+from iqlsim.records import counted, protocol_of, values
+from iqlsim.report import csv_rows
+from iqlsim.stats import mean_sd
 
-VERDICT_ORDER = ("held", "opposite", "not shown", "untestable")
+VERDICT_ORDER = ("held", "opposite", "negligible", "not shown", "untestable")
 
 
 def _order(algos: Sequence[str]) -> list[str]:
@@ -126,11 +122,11 @@ def planner_table(records: list[dict]) -> str:
             row = [
                 family,
                 f"{state} / {protocol}",
-                ALGO_LABELS.get(algo, algo) + (" (exact)" if exact else ""),
+                algo_label(algo) + (" (exact)" if exact else ""),
                 str(len({r["problem"] for r in runs})),
                 _share(len(arrived), len(runs)),
                 "exact" if exact else _share(len(converged), len(runs)),
-                "–" if exact else _mean([float(r["episodes"]) for r in converged], 1),
+                "–" if exact else _mean(values(runs, "episodes"), 1),
                 "–" if exact else _mean(regrets, 3),
                 _mean(sub, 3) + (f" (max {max(sub):.3f})" if sub else ""),
                 _mean([float(r["gaps"]["length_over_shortest_cells"]) for r in arrived]),
@@ -181,7 +177,7 @@ def physics_table(records: list[dict]) -> str:
                     family,
                     f"{state} / {protocol}",
                     f"`{robot}`",
-                    ALGO_LABELS.get(algo, algo),
+                    algo_label(algo),
                     _share(len(reached), len(driven)),
                     str(sum(1 for p in driven if (p.get("collisions") or 0) > 0)),
                     _mean(values("min_clearance_m", False), 3),
@@ -215,7 +211,7 @@ def grid_claims_table(records: list[dict]) -> str:
         "family",
         "state / protocol",
         "claim (IQL vs baseline)",
-        *(f"vs {ALGO_LABELS[b]}" for b in baselines),
+        *(f"vs {algo_label(b)}" for b in baselines),
     ]
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for family, state, protocol, mine in _blocks(records):
@@ -225,9 +221,7 @@ def grid_claims_table(records: list[dict]) -> str:
             cells = []
             for baseline in baselines:
                 verdicts = [
-                    block.tests[(claim.key, baseline)].verdict
-                    if baseline in block.baselines
-                    else "untestable"
+                    block.tests[(claim.key, baseline)].word if baseline in block.baselines else "untestable"
                     for block in blocks
                 ]
                 cells.append(_tally(verdicts))
@@ -237,32 +231,29 @@ def grid_claims_table(records: list[dict]) -> str:
 
 def physical_claims_table(records: list[dict]) -> str:
     """For each family, state, protocol and robot: in how many problems each physical claim of
-    IQL against CQL held (bootstrap 95% interval, over the converged runs that reached the goal)."""
+    IQL against CQL held (:func:`iqlsim.physics.physics_claims`: per problem one Holm family, over
+    every baseline run as in compare's report, of the runs that count whose robot reached the
+    goal)."""
     robots = robots_in(records)
     if not robots:
         return ""
-    headers = ["family", "state / protocol", "robot", *(label for label, *_ in PHYSICAL_CLAIMS)]
+    headers = ["family", "state / protocol", "robot", *(f"{c[0]} vs CQL" for c in PHYSICAL_CLAIMS)]
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for family, state, protocol, mine in _blocks(records):
         problems = _by_problem(mine)
         for robot in robots:
-            cells = []
-            for _, key, per_wheel, direction in PHYSICAL_CLAIMS:
-                verdicts = []
-                for runs in problems:
-                    samples = {}
-                    for algo in ("iql", "cql"):
-                        samples[algo] = [
-                            v
-                            for r in runs
-                            if r["algo"] == algo
-                            and r["converged"]
-                            and (p := (r.get("physics") or {}).get(robot))
-                            and p.get("reached_goal")
-                            and (v := physics_value(p, key, per_wheel)) is not None
-                        ]
-                    verdicts.append(claim_verdict(samples["iql"], samples["cql"], direction)[0])
-                cells.append(_tally(verdicts))
+            verdicts_by_claim: dict[str, list[str]] = {c[1]: [] for c in PHYSICAL_CLAIMS}
+            for runs in problems:
+                by_algo: dict[str, list[dict]] = {}
+                for r in runs:
+                    physics = (r.get("physics") or {}).get(robot)
+                    if r["algo"] in ("iql", *BASELINES) and physics and counted(r):
+                        by_algo.setdefault(r["algo"], []).append({**r, "physics": physics})
+                verdicts = physics_claims(by_algo) if "cql" in by_algo else {}
+                for _, key, *_ in PHYSICAL_CLAIMS:
+                    verdict = verdicts.get((key, "cql"))
+                    verdicts_by_claim[key].append("untestable" if verdict is None else verdict.word)
+            cells = [_tally(verdicts_by_claim[c[1]]) for c in PHYSICAL_CLAIMS]
             lines.append("| " + " | ".join([family, f"{state} / {protocol}", f"`{robot}`", *cells]) + " |")
     return "\n".join(lines)
 
@@ -293,9 +284,12 @@ METHOD = (
     "optimal length (8-connected, diagonals √2, no corner cutting), on problems from a `.scen` file: a plan "
     "made in a robot's configuration space may be longer than the drawn map's optimum; *over shortest*: "
     "the gap to the exact shortest path on the grid the plan was made on. Means ± standard deviations over "
-    "the runs (episodes over the converged ones). Each claim is tested per problem, as in Table 1 (one Holm "
-    "family per problem, state and protocol for the grid claims; a bootstrap 95% interval for the physical "
-    "ones), and the tables count the problems where it held: **k/n** held, then how many gave each verdict."
+    "the runs (episodes over the runs that count: the converged ones under a stop rule; under a fixed budget "
+    "the oracle's episodes to the learner's own optimum, a run that never got there counted at its budget). "
+    "Each claim is tested per problem, as in Table 1 (one Holm family per problem, state and protocol for the "
+    "grid claims, one per problem, state, protocol and robot for the physical ones, each with its least effect "
+    "that matters), and the tables count the problems where it held: **k/n** held, then how many gave each "
+    "verdict."
 )
 
 
@@ -371,9 +365,9 @@ def suboptimality_figure(records: list[dict]):
                 by_bucket.setdefault(int(r["scen_optimal_length"] // 4), []).append(s)
         buckets = sorted(by_bucket)
         label = (
-            f"{ALGO_LABELS.get(algo, algo)} ({state}, {protocol})"
+            f"{algo_label(algo)} ({state}, {protocol})"
             if len(groups) > len({g[0] for g in groups})
-            else ALGO_LABELS.get(algo, algo)
+            else algo_label(algo)
         )
         ax.plot(
             [4 * b + 2 for b in buckets],
