@@ -18,7 +18,7 @@ from iqlsim.claims import TABLE_ORDER  # noqa: E402
 from iqlsim.convergence import regret_curves  # noqa: E402
 from iqlsim.planner.algorithms import algo_label  # noqa: E402
 from iqlsim.records import counted, protocol_of, protocols_in, values  # noqa: E402
-from iqlsim.stats import mean_sd  # noqa: E402
+from iqlsim.stats import column_percentiles, mean_sd  # noqa: E402
 
 #: The most episodes a learning curve draws (every k-th when there are more).
 LEARNING_CURVE_POINTS = 1000
@@ -57,7 +57,7 @@ def learning_curves_figure(
                 episodes = np.arange(1, length + 1)[keep]
                 if not episodes.size:
                     continue
-                low, median, high = np.nanpercentile(padded[:, keep], [25, 50, 75], axis=0)
+                low, median, high = column_percentiles(padded[:, keep], (25, 50, 75))
                 # at most LEARNING_CURVE_POINTS drawn (a 10,000-episode budget would make a 10 MB SVG)
                 stride = max(1, -(-episodes.size // LEARNING_CURVE_POINTS))
                 episodes, low, median, high = (a[::stride] for a in (episodes, low, median, high))
@@ -125,7 +125,7 @@ def regret_curves_figure(
                 keep = training >= max(1, drawn.shape[0] // 2)
                 if not keep.any():
                     continue
-                low, median, high = np.nanpercentile(drawn[:, keep], [25, 50, 75], axis=0)
+                low, median, high = column_percentiles(drawn[:, keep], (25, 50, 75))
                 (line,) = ax.plot(
                     axis[keep], median, label=f"{algo_label(algo)} ({drawn.shape[0]})", linewidth=1.3
                 )

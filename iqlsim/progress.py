@@ -240,8 +240,7 @@ RAISE_STEPS = (
     "raise --max-steps, or leave it 0 (the default, derived from the map) and raise --steps-per-free-cell"
 )
 RAISE_EPISODES = (
-    "raise --max-episodes, or leave it 0 (the default, derived from the map) and raise --episodes-per-move "
-    "(and --max-derived-episodes where it caps the budget)"
+    "raise --max-episodes, or leave it 0 (the default, derived from the map) and raise --episodes-per-move"
 )
 
 
@@ -276,6 +275,8 @@ def unconverged_hint(record: dict[str, Any], protocol_option: str = "--protocol"
             f"{cut:,} of its {len(steps):,} episodes were cut at {config['max_steps']:,} moves{trapped}: "
             f"{RAISE_STEPS}"
         )
+    if (record.get("budget") or {}).get("capped"):  # the cap bound: raising per move does nothing
+        return f"it stopped at its limit of {record['episodes_trained']:,} episodes: raise {_budget_option(record)}"
     per_move = config.get("episodes_per_move")
     now = f" (now {per_move:g} per move of the route)" if per_move is not None else ""
     return f"it stopped at its limit of {record['episodes_trained']:,} episodes: {RAISE_EPISODES}{now}"

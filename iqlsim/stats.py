@@ -48,6 +48,23 @@ class Difference:
 _RESAMPLE_CHUNK = 40_000
 
 
+def column_percentiles(values: np.ndarray, q: Sequence[float]) -> np.ndarray:
+    """``np.nanpercentile(values, q, axis=0)`` with the same numbers, bit for bit, in a few
+    vectorised calls: numpy answers a 2-D array with NaNs one column at a time (10,000
+    Python calls for a 10,000-episode learning curve). The columns are sorted with their
+    NaNs last and each group of columns with the same count of values is handed to
+    ``np.percentile`` whole. A column with no value gives NaN, as numpy's does (without its
+    warning)."""
+    values = np.asarray(values, dtype=float)
+    ordered = np.sort(values, axis=0)  # NaNs sort last
+    counts = np.sum(~np.isnan(values), axis=0)
+    out = np.full((len(q), values.shape[1]), np.nan)
+    for count in np.unique(counts[counts > 0]):
+        columns = counts == count
+        out[:, columns] = np.percentile(ordered[:count, columns], q, axis=0)
+    return out
+
+
 def _resampled_means(
     x: np.ndarray, y: np.ndarray, resamples: int, seed: int = BOOTSTRAP_SEED
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -30,3 +30,12 @@ TRAP = grid_world(
     "..####....",
     name="trap",
 )
+
+#: A 5x3 world with a wall between start and goal: for the tests that run the plain reference
+#: loop (slow by design), so that they stay short while every branch is still taken.
+CORNER = grid_world(
+    "....G",
+    ".##..",
+    "S....",
+    name="corner",
+)

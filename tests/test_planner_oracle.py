@@ -5,7 +5,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from helpers import SMALL
+from helpers import CORNER, SMALL
 
 from iqlsim.planner.oracle import CURVE_POINTS, curve_episodes, first_episode_staying, oracle
 from iqlsim.planner.plan import plan
@@ -96,7 +96,7 @@ def test_the_kernel_and_the_plain_loop_record_the_same_greedy_returns():
 
     for protocol, algo in (("anneal", "iql"), ("paper", "sarsa"), ("settled", "cql")):
         config = dataclasses.replace(protocol_config(protocol), max_episodes=60, state="cell_heading")
-        spec = RunSpec(build_model(SMALL, config), algo, 2)
+        spec = RunSpec(build_model(CORNER, config), algo, 2)
         kernel = train_batch([spec])[0]
         assert kernel == train_one(spec)  # greedy_returns included, bit for bit
         assert len(kernel.greedy_returns) == kernel.episodes_trained

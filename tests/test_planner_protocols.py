@@ -4,7 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from helpers import SMALL
+from helpers import CORNER, SMALL
 
 from iqlsim.planner.budget import map_budget
 from iqlsim.planner.config import ConfigError, PlannerConfig
@@ -146,8 +146,9 @@ def test_the_kernel_and_the_loop_agree_on_runs_that_converge_under_path_values(a
     from iqlsim.planner.train import RunSpec, train_batch
     from iqlsim.planner.train_loop import train_one
 
+    # On CORNER: the plain loop is the slow side, and the branch is the same on any map.
     config = protocol_config("settled@4", state=state, value_tolerance=0.5)
-    model = build_model(SMALL, config)
+    model = build_model(CORNER, config)
     specs = [RunSpec(model, algo, seed) for seed in (0, 3)]
     for spec, result in zip(specs, train_batch(specs)):
         assert result.converged

@@ -253,3 +253,30 @@ def test_the_episode_limit_points_at_the_episode_budget_with_the_resolved_number
     assert hint.startswith("it stopped at its limit of 1,000 episodes")
     assert "--max-episodes" in hint and "0 (the default, derived from the map)" in hint
     assert "--episodes-per-move (now 40 per move of the route)" in hint
+
+
+def test_a_capped_budget_points_at_the_cap_not_the_per_move_budget():
+    record = _record(steps=(12,) * 1000, episodes_per_move=400.0)
+    record["budget"] = {"derived": ["max_steps", "max_episodes"], "capped": True}
+    record["config"]["max_derived_episodes"] = 1000
+    hint = unconverged_hint(record)
+    assert "--max-derived-episodes, now 1,000" in hint and "--episodes-per-move" not in hint
+
+
+@pytest.mark.parametrize(
+    ("algo", "kind"), [("cql+alg3", "unsettled"), ("nnql+alg3+alg4", "unsettled"), ("cql+alg4", "limit")]
+)
+def test_the_hints_follow_the_learner_table_not_the_name(algo, kind):
+    # the ablation's variants with Alg. 3 do not settle under settled, as IQL does not
+    record = _record(algo=algo, protocol="settled+max_episodes=50")
+    assert unconverged_reason(record) == kind
+    if kind == "unsettled":
+        assert "Alg. 2 never re-tests the moves away from the goal" in unconverged_hint(record)
+
+
+def test_a_fixed_budget_run_short_of_its_optimum_says_by_how_much():
+    record = _record(algo="iql", protocol="anneal", stop_rule="none", optimum_tolerance=0.005)
+    record["oracle"] = {"final_relative_regret": 0.183}
+    hint = unconverged_hint(record)
+    assert unconverged_reason(record) == "short"
+    assert "is 18.3% below its own exact optimum (within 0.5% counts)" in hint and "Alg. 2" in hint

@@ -182,7 +182,8 @@ def test_a_csv_from_another_planner_drives_without_a_header(tmp_path):
 def test_compare_gives_the_physics_verdicts_per_robot(tmp_path):
     out = tmp_path / "c"
     args = ["compare", "--world", "two_walls", "--algos", "cql,iql", "--runs", "3", "--simulate", "--quiet"]
-    assert main([*args, "--robots", "burger,husky", "--cell-size", "fit", "--out", str(out)]) == 0
+    args += ["--robots", "burger,husky", "--cell-size", "fit", "--snapshot-px", "64"]
+    assert main([*args, "--out", str(out)]) == 0
     results = json.loads((out / "results.json").read_text())
     assert [r["name"] for r in results["robots"]] == ["burger", "husky"]
     assert results["robots"][1]["cell_size_m"]["two_walls"] == 1.7
@@ -229,6 +230,7 @@ def test_a_path_from_another_planner_sits_beside_the_planners_in_the_report(tmp_
     out = tmp_path / "c"
     args = ["compare", "--world", "two_walls", "--algos", "cql,iql", "--runs", "3", "--protocols", "paper"]
     args += ["--simulate", "--robots", "burger,jackal", "--cell-size", "fit", "--path", str(mine), "--quiet"]
+    args += ["--snapshot-px", "64"]  # small snapshots: the test is about the tables
     assert main([*args, "--out", str(out)]) == 0
     results = json.loads((out / "results.json").read_text())
     (path,) = results["paths"]

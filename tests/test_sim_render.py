@@ -257,7 +257,9 @@ def test_egl_snapshots_where_the_plugin_loads(run):
 def test_the_video_is_h264_that_browsers_play_and_the_same_bytes_every_time(tmp_path):
     from iqlsim.cli import main
 
-    args = ["run", "--world", "two_walls", "--algo", "shortest", "--video", "--video-px", "96", "--quiet"]
+    world = tmp_path / "short.yaml"  # a short drive: a few dozen frames show the encoding
+    world.write_text("name: short\ncell_size: 0.5\ngrid: |\n  S.#..G\n  ......\n")
+    args = ["run", "--world", str(world), "--algo", "shortest", "--video", "--video-px", "96", "--quiet"]
     assert main([*args, "--out", str(tmp_path / "a")]) == 0
     assert main([*args, "--out", str(tmp_path / "b")]) == 0
     video = (tmp_path / "a" / "video.mp4").read_bytes()

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from iqlsim.stats import (
@@ -153,3 +154,21 @@ def test_ratio_resamples_with_a_zero_denominator_are_unbounded():
     assert ratio.value == pytest.approx(4.0)
     assert math.isinf(ratio.high) and "∞" in ratio.format()
     assert ratio.contains(1000.0)
+
+
+def test_column_percentiles_are_numpys_nanpercentile_bit_for_bit():
+    import warnings
+
+    from iqlsim.stats import column_percentiles
+
+    rng = np.random.default_rng(1)
+    for case in range(100):
+        values = rng.normal(size=(rng.integers(1, 30), rng.integers(1, 200))) * 10.0 ** rng.integers(-3, 4)
+        values[rng.random(values.shape) < rng.random() * 0.7] = np.nan  # runs that stopped early
+        if case % 3 == 0:
+            values = np.round(values)  # ties
+        values[:, : case % 4] = np.nan  # columns with no value at all
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # numpy warns on the all-NaN columns
+            expected = np.nanpercentile(values, [25, 50, 75], axis=0)
+        assert np.array_equal(column_percentiles(values, (25, 50, 75)), expected, equal_nan=True)
