@@ -37,3 +37,13 @@ def die_always(seed, task):
 def not_a_number(task):
     """A run whose record holds NaN (JSON has none)."""
     return {**run_task(task), "bad": float("nan")} if task.algo == "cql" else run_task(task)
+
+
+def turn_into_another_iqlsim(task):
+    """The real run, after which this worker reports another iqlsim version, as a worker that
+    joined the sweep late with another installation would."""
+    import iqlsim
+
+    record = run_task(task)
+    iqlsim.__version__ = "0.0.0+other"
+    return record

@@ -3,6 +3,7 @@ LocalCluster on 127.0.0.1) and the report."""
 
 from __future__ import annotations
 
+import collections
 import functools
 import json
 import os
@@ -17,6 +18,7 @@ import psutil
 import pytest
 
 from iqlsim.cli import main
+from iqlsim.errors import UsageError
 from iqlsim.sweep import engine
 from iqlsim.sweep.spec import expand, load_spec
 from iqlsim.sweep.store import RunStore
@@ -175,7 +177,9 @@ def test_a_sweep_killed_with_sigkill_and_resumed_has_every_run_exactly_once(tmp_
     assert 3 <= len(before) < total  # killed mid-way
     capsys.readouterr()
     assert main(["sweep", str(spec), "--out", str(out), "--resume", "--quiet", *where]) == 0
-    assert f"({total - len(before)} run now in" in capsys.readouterr().out  # only the missing ones ran
+    missing = total - len(before)
+    made = f"({missing} {'run' if missing == 1 else 'runs'} made by this call in"
+    assert made in capsys.readouterr().out  # only the missing ones ran
     rows = _rows(out)
     assert len(rows) == total and {state for _, state, _, _ in rows} == {"complete"}
     assert all(attempts == 1 for _, _, attempts, _ in rows)  # each run ran once: none again on resume
@@ -216,21 +220,143 @@ def test_a_failing_run_is_recorded_with_its_error_and_the_sweep_goes_on(tmp_path
 
 
 @pytest.mark.parametrize("where", ["pool", "dask"])
-def test_a_lost_workers_run_is_retried_elsewhere_and_stored_once(tmp_path, where):
+def test_a_lost_workers_run_is_retried_elsewhere_and_stored_once(tmp_path, where, monkeypatch):
     import cloudpickle
     import sweep_faults
 
     cloudpickle.register_pickle_by_value(sweep_faults)
+    # A restarted worker hashes iqlsim's files anew, and a checkout may be edited while the tests
+    # run: the check of what it returns is another test's subject.
+    monkeypatch.setattr(engine, "_check_outcome", lambda outcome, ours: None)
     tasks, store = _tasks_and_store(tmp_path)
     runner = functools.partial(sweep_faults.die_once, str(tmp_path), 2)
+    losses: collections.Counter = collections.Counter()
     if where == "pool":
         engine.run_in_pool(tasks, _on_outcome(store), 2, runner)
     else:
         with engine.dask_client("local", 2) as client:
             engine.run_on_dask(tasks, _on_outcome(store), client, runner)
+            for _, event in client.get_events("all"):  # the scheduler's own log of the lost workers
+                if event.get("action") == "remove-worker":
+                    losses.update(event.get("processing-tasks", ()))
+                    losses.update(event.get("lost-computed-tasks", ()))
     rows = [(r["label"], r["state"], r["attempts"]) for r in store.rows()]
-    assert len(list(tmp_path.glob("died-*"))) == 2, rows  # cql and iql seed 2 each killed a worker
+    killers = {path.name.removeprefix("died-") for path in tmp_path.glob("died-*")}
+    assert len(killers) == 2, rows  # cql and iql seed 2 each killed a worker
     assert store.counts() == {"pending": 0, "complete": len(tasks), "failed": 0}, rows
+    attempts = {row["key"]: row["attempts"] for row in store.rows()}
+    assert all(attempts[key] >= 2 for key in killers), rows  # docs/sweeps.md: a lost run counts again
+    if where == "dask":  # one more for each worker lost holding it (running it, or next in line)
+        assert losses.total() >= 2
+        assert attempts == {key: 1 + losses[f"iqlsim-run-{key}"] for key in attempts}, (rows, losses)
+
+
+def _with_client(monkeypatch, before):
+    """Run ``before(client)`` inside the CLI's Dask sweep, just before its runs are sent."""
+    real = engine.run_on_dask
+
+    def run_on_dask(tasks, on_outcome, client, *args, **kwargs):
+        before(client)
+        return real(tasks, on_outcome, client, *args, **kwargs)
+
+    monkeypatch.setattr(engine, "run_on_dask", run_on_dask)
+
+
+def test_a_dask_sweep_prints_its_dashboard_link_and_bokeh_serves_it(tmp_path, capsys, monkeypatch):
+    import urllib.request
+
+    pages = {}
+    direct = urllib.request.build_opener(urllib.request.ProxyHandler({}))  # 127.0.0.1, never a proxy
+
+    def fetch(client):
+        pages[client.dashboard_link] = direct.open(client.dashboard_link, timeout=60).read().decode()
+
+    _with_client(monkeypatch, fetch)
+    spec = _spec(tmp_path, PLAN_ONLY.replace("seeds: 3", "seeds: 1"))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--scheduler", "local"]) == 0
+    said = [line for line in capsys.readouterr().err.splitlines() if "dashboard" in line]
+    assert len(said) == 1 and said[0].startswith("iqlsim sweep: Dask dashboard at http://127.0.0.1:"), said
+    link = said[0].split()[-1]
+    assert link in pages, pages.keys()
+    assert "Dask Diagnostic UI" in pages[link] and "Dask needs bokeh" not in pages[link]  # the extra's bokeh
+
+
+def test_a_worker_with_another_iqlsim_is_refused_before_any_run(tmp_path, capsys, monkeypatch):
+    sent = []
+
+    def two_other_workers(client):
+        def other_version():
+            import iqlsim
+
+            iqlsim.__version__ = "0.0.9"
+
+        def other_source():
+            import iqlsim.sweep.task
+
+            iqlsim.sweep.task._source_digest = lambda: "0123456789ab"
+
+        first, second = sorted(client.scheduler_info()["workers"])
+        client.run(other_version, workers=[first])
+        client.run(other_source, workers=[second])
+        real_submit = client.submit
+        monkeypatch.setattr(client, "submit", lambda *a, **k: sent.append(a) or real_submit(*a, **k))
+
+    _with_client(monkeypatch, two_other_workers)
+    spec, out = _spec(tmp_path, PLAN_ONLY), tmp_path / "out"
+    args = ["sweep", str(spec), "--out", str(out), "--scheduler", "local", "--workers", "2", "--quiet"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert err.startswith("iqlsim sweep: error: Dask worker tcp://127.0.0.1:"), err
+    assert "(iqlsim 0.0.9 there, 0.1.0 here)" in err and "(1 other worker(s) differ too)" in err, err
+    assert "no run was sent" in err and not sent
+    assert {state for _, state, _, _ in _rows(out)} == {"pending"}  # nothing stored
+
+
+def test_a_run_from_a_worker_that_changed_its_iqlsim_is_not_stored(tmp_path):
+    import cloudpickle
+    import sweep_faults
+
+    cloudpickle.register_pickle_by_value(sweep_faults)
+    tasks, store = _tasks_and_store(tmp_path)
+    with engine.dask_client("local", 1) as client, pytest.raises(UsageError) as refused:
+        engine.run_on_dask(tasks, _on_outcome(store), client, sweep_faults.turn_into_another_iqlsim)
+    assert "iqlsim 0.0.0+other there, 0.1.0 here" in str(refused.value)
+    assert "started after the sweep did" in str(refused.value)
+    assert store.counts()["complete"] == 0
+
+
+def test_a_run_that_always_kills_its_dask_worker_is_failed_with_its_deaths_counted(tmp_path):
+    import cloudpickle
+    import dask
+    import sweep_faults
+
+    cloudpickle.register_pickle_by_value(sweep_faults)
+    tasks, store = _tasks_and_store(tmp_path, PLAN_ONLY.replace("seeds: 3", "seeds: 1"))
+    killer = [task for task in tasks if task.algo == "iql"]  # alone: no run queued behind it is lost too
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):  # give up after 2 deaths
+        with engine.dask_client("local", 1) as client:
+            engine.run_on_dask(
+                killer, _on_outcome(store), client, functools.partial(sweep_faults.die_always, 0)
+            )
+    failures = store.failures()
+    assert [f["label"].split(" on ")[0] for f in failures] == ["iql seed 0"], failures
+    assert "KilledWorker" in failures[0]["error"] and "died 2 times" in failures[0]["error"]
+    assert failures[0]["attempts"] == 2
+
+
+def test_what_a_run_is_computed_with_covers_every_file_a_wheel_installs():
+    import tomllib
+
+    from iqlsim.sweep.task import SOURCES, software
+
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert list(SOURCES) == setuptools["packages"]
+    for package, patterns in SOURCES.items():
+        assert set(patterns) == {"*.py", *setuptools["package-data"].get(package, [])}
+    found = software(fresh=True)
+    assert set(found) == {"iqlsim", "iqlsim source", "python", "numpy", "numba", "pybullet"}
+    assert len(found["iqlsim source"]) == 12 and software() == found
 
 
 def test_a_changed_sweep_file_is_refused_naming_the_difference(tmp_path, capsys):
@@ -270,7 +396,51 @@ def test_sweep_needs_dask_only_with_a_scheduler(tmp_path, capsys, monkeypatch):
     spec = _spec(tmp_path, PLAN_ONLY)
     args = ["sweep", str(spec), "--out", str(tmp_path / "o"), "--scheduler", "local", "--quiet"]
     assert main(args) == 2
-    assert "install the sweep extra" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"install the sweep extra ({engine.install_hint()})" in err
+    assert f"pip install -e '{ROOT}[sweep]'" in err  # this checkout is installed editable
+
+
+class _Installed:
+    """An iqlsim distribution as importlib.metadata finds it, with PEP 610's direct_url.json."""
+
+    def __init__(self, direct_url):
+        self.direct_url = direct_url
+
+    def read_text(self, name):
+        assert name == "direct_url.json"
+        return None if self.direct_url is None else json.dumps(self.direct_url)
+
+
+EDITABLE = {"url": "file:///home/me/iql%20sim", "dir_info": {"editable": True}}
+
+
+@pytest.mark.parametrize(
+    "direct_urls, hint",
+    [
+        ([None], "pip install 'iqlsim[sweep]'"),  # a wheel from a package index
+        (
+            [{"url": "file:///tmp/iqlsim-0.1.0-py3-none-any.whl", "archive_info": {}}],
+            "pip install 'iqlsim[sweep]'",
+        ),
+        ([{"url": "file:///home/me/iqlsim", "dir_info": {}}], "pip install 'iqlsim[sweep]'"),  # pip install .
+        ([EDITABLE], "pip install -e '/home/me/iql sim[sweep]'"),
+        (
+            [None, EDITABLE],
+            "pip install -e '/home/me/iql sim[sweep]'",
+        ),  # run in the checkout: its egg-info first
+        ([], "pip install -e '.[sweep]' in the checkout, or pip install 'iqlsim[sweep]'"),  # not installed
+    ],
+)
+def test_the_install_hint_fits_how_iqlsim_was_installed(monkeypatch, direct_urls, hint):
+    import importlib.metadata
+
+    def distributions(name):
+        assert name == "iqlsim"
+        return [_Installed(direct_url) for direct_url in direct_urls]
+
+    monkeypatch.setattr(importlib.metadata, "distributions", distributions)
+    assert engine.install_hint() == hint
 
 
 def test_a_ros_map_is_imported_for_each_robot_and_robots_on_one_grid_share_a_plan(tmp_path):

@@ -11,16 +11,12 @@ import signal
 import sys
 import time
 from pathlib import Path
-
-from tqdm import tqdm
+from typing import TYPE_CHECKING
 
 from iqlsim.errors import UsageError
-from iqlsim.io import check_out_dir, encode_figure, figure_files, write_files_atomic
-from iqlsim.progress import progress_mode
-from iqlsim.sweep import engine
-from iqlsim.sweep.spec import expand, load_spec
-from iqlsim.sweep.store import STORE_FILE, RunStore, store_path
-from iqlsim.sweep.summary import results_csv, suboptimality, suboptimality_figure, summary_report
+
+if TYPE_CHECKING:
+    from iqlsim.sweep.store import RunStore
 
 REPORT = "report"
 MAX_JOBS = 256
@@ -55,6 +51,9 @@ def _positive(text: str) -> int:
 
 def write_report(store: RunStore, out: Path, command: str) -> Path:
     """report.md, results.csv and the figures, from what the store holds now."""
+    from iqlsim.io import encode_figure, figure_files, write_files_atomic
+    from iqlsim.sweep.summary import results_csv, suboptimality, suboptimality_figure, summary_report
+
     spec = store.meta("spec")
     records = list(store.records())
     files: dict[str, bytes] = {}
@@ -69,6 +68,9 @@ def write_report(store: RunStore, out: Path, command: str) -> Path:
 
 
 def run_report(args: argparse.Namespace) -> int:
+    from iqlsim.io import check_out_dir
+    from iqlsim.sweep.store import RunStore
+
     if args.target is None:
         raise UsageError("give the sweep's folder: iqlsim sweep report DIR")
     store = RunStore.open(args.target, read_only=True)
@@ -85,6 +87,9 @@ def run_report(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from iqlsim.io import check_out_dir
+    from iqlsim.sweep.spec import expand, load_spec
+
     if args.spec == REPORT:
         return run_report(args)
     if args.target is not None:
@@ -131,6 +136,8 @@ def _locked(out: Path):
 
 
 def _check_resume(args, out: Path) -> bool:
+    from iqlsim.sweep.store import STORE_FILE, store_path
+
     exists = store_path(out).exists()
     if exists and not args.resume:
         raise UsageError(
@@ -144,6 +151,8 @@ def _check_resume(args, out: Path) -> bool:
 
 
 def _open_and_sweep(args, out: Path, spec, tasks, canonical) -> int:
+    from iqlsim.sweep.store import RunStore
+
     exists = _check_resume(args, out)  # again, now that no other sweep can start here
     if exists:
         store = RunStore.open(out)
@@ -168,6 +177,11 @@ def _command(args: argparse.Namespace) -> str:
 
 
 def _sweep(args: argparse.Namespace, out: Path, store: RunStore, tasks) -> int:
+    from tqdm import tqdm
+
+    from iqlsim.progress import progress_mode
+    from iqlsim.sweep import engine
+
     wanted = {"pending", "failed"} if args.retry_failed else {"pending"}
     todo_keys = store.keys(*wanted)
     todo = [t for t in tasks if t.key in todo_keys]
@@ -210,6 +224,9 @@ def _sweep(args: argparse.Namespace, out: Path, store: RunStore, tasks) -> int:
                 pass
             elif args.scheduler is not None:
                 with engine.dask_client(args.scheduler, args.workers) as client:
+                    link = client.dashboard_link  # '' where the scheduler serves no HTTP
+                    if link and not args.quiet:
+                        tqdm.write(f"iqlsim sweep: Dask dashboard at {link}", file=sys.stderr)
                     engine.run_on_dask(todo, on_outcome, client)
             else:
                 # Always worker processes, one even: a run that crashes its process is retried, not fatal.
@@ -229,7 +246,7 @@ def _sweep(args: argparse.Namespace, out: Path, store: RunStore, tasks) -> int:
     elapsed = time.monotonic() - started
     print(
         f"wrote {report}, results.csv: {counts['complete']} of {len(tasks)} runs complete, {counts['failed']} failed "
-        f"({len(todo)} run now in {elapsed:.0f} s)"
+        f"({len(todo)} {'run' if len(todo) == 1 else 'runs'} made by this call in {elapsed:.0f} s)"
     )
     if counts["failed"]:
         print(

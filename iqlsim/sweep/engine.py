@@ -11,14 +11,22 @@ function of its task, :mod:`iqlsim.sweep.task`).
   recorded as failed.
 * **dask** (``--scheduler ADDRESS`` or ``--scheduler local --workers N``): ``client.submit`` of
   :func:`~iqlsim.sweep.task.attempt` with a key derived from the run's definition, consumed with
-  ``as_completed``; the scheduler moves a lost worker's runs to another, and after
-  ``distributed.scheduler.allowed-failures`` deaths the run is recorded as failed.
+  ``as_completed``; the scheduler moves a lost worker's runs to another, and when more than
+  ``distributed.scheduler.allowed-failures`` workers died running it the run is recorded as failed.
+  Before any run is sent every worker is asked what it computes with
+  (:func:`~iqlsim.sweep.task.software`), and a worker that differs from this machine is refused;
+  each run's outcome says the same of the worker that ran it, for workers that join later.
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
+import importlib.metadata
+import json
 import logging
+import shlex
+import urllib.parse
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -26,12 +34,13 @@ from typing import Any
 
 from iqlsim.errors import UsageError
 from iqlsim.sweep.spec import RunTask
-from iqlsim.sweep.task import Outcome, attempt, run_task
+from iqlsim.sweep.task import Outcome, attempt, run_task, software
 from iqlsim.workers import shutdown as _shutdown  # one mechanism for every pool (iqlsim.workers)
 from iqlsim.workers import worker_signals as _worker_signals
 
 MAX_ATTEMPTS = 3
 LOCAL = "local"
+_EVENTS = "all"  # the Dask scheduler's topic of workers arriving and leaving
 OnOutcome = Callable[[RunTask, Outcome, int], None]
 Runner = Callable[[RunTask], dict[str, Any]]
 
@@ -109,13 +118,30 @@ def dask_available() -> bool:
     return True
 
 
+def install_hint() -> str:
+    """How this installation of iqlsim gets its ``sweep`` extra: a checkout installed with
+    ``pip install -e`` (PEP 610's ``direct_url.json`` says editable) from its folder, anything
+    else (a wheel, an index) by name. Every iqlsim on the path is asked: the checkout's own
+    ``iqlsim.egg-info``, which the editable install leaves there, says nothing."""
+    found = list(importlib.metadata.distributions(name="iqlsim"))
+    if not found:  # not installed: run from a checkout
+        return "pip install -e '.[sweep]' in the checkout, or pip install 'iqlsim[sweep]'"
+    for distribution in found:
+        with contextlib.suppress(ValueError, AttributeError, KeyError):  # not PEP 610's
+            where = json.loads(distribution.read_text("direct_url.json") or "{}")
+            if where.get("dir_info", {}).get("editable"):
+                folder = urllib.parse.unquote(urllib.parse.urlparse(where["url"]).path)
+                return f"pip install -e {shlex.quote(folder + '[sweep]')}"
+    return "pip install 'iqlsim[sweep]'"
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str, workers: int | None) -> Iterator[Any]:
     """A client of the cluster at ``scheduler`` (``tcp://HOST:PORT``), or of a new
     ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1 for ``local``."""
     if not dask_available():
         raise UsageError(
-            "--scheduler needs Dask: install the sweep extra (pip install -e '.[sweep]'), or leave out "
+            f"--scheduler needs Dask: install the sweep extra ({install_hint()}), or leave out "
             "--scheduler to use the local process pool"
         )
     from distributed import Client, LocalCluster
@@ -154,16 +180,83 @@ def dask_client(scheduler: str, workers: int | None) -> Iterator[Any]:
         client.close()
 
 
+def _difference(theirs: dict[str, str], ours: dict[str, str]) -> str:
+    """What differs between two :func:`~iqlsim.sweep.task.software` answers, '' if nothing."""
+    names = [name for name in ours if theirs.get(name) != ours[name]]
+    if "iqlsim source" not in theirs:  # no iqlsim there, or it could not say: its version tells why
+        names = ["iqlsim"]
+    return ", ".join(f"{name} {theirs.get(name, 'missing')} there, {ours[name]} here" for name in names)
+
+
+def _refusal(worker: str, difference: str) -> str:
+    return (
+        f"Dask worker {worker} computes with other software than this machine ({difference}): install the "
+        "same iqlsim and libraries on every worker (docs/sweeps.md, 'Several machines')"
+    )
+
+
+def check_workers(client: Any, ours: dict[str, str]) -> None:
+    """Ask every worker of the cluster what it computes with, and refuse before any run is sent
+    if one differs from ``ours``, naming the first: its results would not be this machine's.
+    Workers that join later are checked by the outcomes they return (:func:`run_on_dask`)."""
+
+    def probe() -> dict[str, str]:  # sent by value: a worker without iqlsim answers too
+        try:
+            from iqlsim.sweep.task import software
+        except ImportError as exc:
+            return {"iqlsim": f"not importable ({exc})"}
+        return software()
+
+    try:
+        answers = client.run(probe, on_error="return")
+    except Exception as exc:  # noqa: BLE001 - the cluster's failure, in the user's terms
+        raise UsageError(
+            f"the Dask workers could not say which iqlsim they run ({type(exc).__name__}: {str(exc)[:200]}); "
+            "no run was sent"
+        ) from None
+    refused = []
+    for worker, theirs in sorted(answers.items()):
+        if isinstance(theirs, BaseException):
+            theirs = {"iqlsim": f"unknown ({type(theirs).__name__})"}
+        difference = _difference(theirs, ours)
+        if difference:
+            refused.append(_refusal(worker, difference))
+    if refused:
+        more = f" ({len(refused) - 1} other worker(s) differ too)" if len(refused) > 1 else ""
+        raise UsageError(f"{refused[0]}{more}; no run was sent ('--resume' starts the sweep once they match)")
+
+
+def _count_losses(client: Any) -> collections.Counter:
+    """How many times each task was lost with a worker, from the scheduler's ``remove-worker``
+    events: the runs the worker had been sent (running, or next in line: the scheduler cannot tell)
+    and the results it held that the client had not fetched. Dask sends each to another worker."""
+    losses: collections.Counter = collections.Counter()
+
+    def on_event(event: tuple[float, Any]) -> None:  # in the client's event loop, in the stream's order
+        message = event[1]
+        if isinstance(message, dict) and message.get("action") == "remove-worker":
+            for kind in ("processing-tasks", "lost-computed-tasks"):  # the latter since Dask 2024.2.1
+                losses.update(message.get(kind) or ())
+
+    client.subscribe_topic(_EVENTS, on_event)
+    return losses
+
+
 def run_on_dask(
     tasks: list[RunTask], on_outcome: OnOutcome, client: Any, runner: Runner = run_task, window: int = 0
 ) -> None:
     """Submit the runs (at most ``window`` in flight; default 8 a worker thread, at least 64) and
-    store each as it completes. A run the scheduler gave up on after its workers died
-    (``KilledWorker``) is recorded as failed; any other loss (the scheduler restarted, the
-    connection dropped) stops the sweep with the runs left pending, for ``--resume``."""
+    store each as it completes, with its attempts: one, and one more each time a worker lost it.
+    A run the scheduler gave up on after its workers died (``KilledWorker``) is recorded as
+    failed; any other loss (the scheduler restarted, the connection dropped) stops the sweep with
+    the runs left pending, for ``--resume``. So does a run that comes back from a worker that
+    differs from this machine (one that joined after :func:`check_workers`): it is not stored.
+    The sweep takes the client's subscription to the scheduler's ``all`` events while it runs."""
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
+    ours = software(fresh=True)
+    check_workers(client, ours)
     if window <= 0:
         threads = sum((client.nthreads() or {}).values()) or 1
         window = max(64, 8 * threads)
@@ -178,20 +271,26 @@ def run_on_dask(
         live[future.key] = future
         return future
 
-    pending = as_completed([submit() for _ in range(min(window, len(queue)))])
+    losses = _count_losses(client)  # before the first submit: the scheduler reads its stream in order
     try:
+        pending = as_completed([submit() for _ in range(min(window, len(queue)))])
         for future in pending:
             task = by_key.pop(future.key)
             try:
                 outcome = future.result()
             except KilledWorker as exc:
-                outcome = _died(task, MAX_ATTEMPTS, f"KilledWorker: {str(exc)[:200]}")
+                deaths = exc.allowed_failures + 1  # the scheduler gives up when deaths exceed it
+                outcome = _died(task, deaths, f"KilledWorker: {str(exc)[:200]}")
+                attempts = max(deaths, losses[future.key])
             except Exception as exc:  # noqa: BLE001 - lost to the cluster, not to the run: stop
                 raise UsageError(
                     f"the Dask cluster lost run {task.position} ({task.label}): {type(exc).__name__}: "
                     f"{str(exc)[:200]}; what finished is stored, '--resume' continues"
                 ) from None
-            on_outcome(task, outcome, 1)
+            else:
+                _check_outcome(outcome, ours)
+                attempts = 1 + losses[future.key]  # each loss's event came before the result
+            on_outcome(task, outcome, attempts)
             del live[future.key]
             future.release()
             if queue:
@@ -199,3 +298,18 @@ def run_on_dask(
     finally:
         if live:
             client.cancel(list(live.values()))
+        with contextlib.suppress(Exception):  # a closed client has no subscription left
+            client.unsubscribe_topic(_EVENTS)
+
+
+def _check_outcome(outcome: Outcome, ours: dict[str, str]) -> None:
+    """Refuse a run that came back from a worker that differs from this machine: one that joined
+    after :func:`check_workers`, or was restarted (a LocalCluster's nanny restarts a dead worker)
+    after iqlsim's files changed."""
+    difference = _difference(dict(outcome.software), ours)
+    if difference:
+        raise UsageError(
+            f"{_refusal(outcome.worker, difference)}; it started after the sweep did (it joined, or restarted "
+            "after a crash with iqlsim's files changed since) and its run was not stored: what finished is "
+            "stored, and '--resume' continues once the workers match"
+        )
