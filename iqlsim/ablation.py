@@ -27,7 +27,7 @@ import numpy as np
 
 from iqlsim.planner.algorithms import ABLATION, PARTS, algo_label, parts_of
 from iqlsim.records import censored, counted, protocol_of, values
-from iqlsim.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, MIN_SAMPLES, mean_sd
+from iqlsim.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, MIN_SAMPLES, mean_sd_text
 
 #: (label, reader, digits) of the grid figures: a reader takes the runs of one variant and gives
 #: the values that count.
@@ -118,12 +118,9 @@ def _variant_cell(vals: list[float], digits: int, cut: int = 0) -> str:
     """Mean ± sd; ``cut`` runs censored at their budget are marked (≥, and how many)."""
     if not vals:
         return "–"
-    mean, sd = mean_sd(vals)
-    at_least = "≥ " if cut else ""
-    text = f"{at_least}{mean:,.{digits}f}"
-    if sd > 1e-9 * max(1.0, abs(mean)) and len(vals) > 1:
-        text += f" ± {sd:,.{digits}f}"
-    return text + (f" ({cut} at the budget)" if cut else "")
+    return mean_sd_text(vals, digits, lower_bound=bool(cut), empty="–") + (
+        f" ({cut} at the budget)" if cut else ""
+    )
 
 
 def _robots(runs: Sequence[dict[str, Any]]) -> list[str]:

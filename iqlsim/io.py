@@ -59,6 +59,16 @@ def refuse_special(path: Path) -> None:
     raise NotARegularFile(errno.EEXIST, f"is {kind}, not a regular file: refusing to replace it", str(path))
 
 
+def check_outputs(out_dir: str | Path, names) -> None:
+    """Refuse, before any work, an output of ``names`` in ``out_dir`` that names something other
+    than a regular file (:func:`refuse_special`): the same line the write would give at the end."""
+    for name in names:
+        try:
+            refuse_special(Path(out_dir) / name)
+        except NotARegularFile as exc:
+            raise _write_failed(Path(out_dir) / name, exc) from None
+
+
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that readers see the old file or the whole new one. Only a
     regular file (or nothing) is ever replaced."""

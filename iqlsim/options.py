@@ -138,7 +138,9 @@ def add_options(
     """Add one option per field of dataclass ``cls`` (help from the field's metadata), but for
     the fields in ``exclude``, which the command defines itself."""
     hints = typing.get_type_hints(cls)
-    group = parser.add_argument_group(cls.__name__, (cls.__doc__ or "").strip().splitlines()[0])
+    # The group is titled by what the options are (the class's first doc line), not by its name.
+    title = (cls.__doc__ or cls.__name__).strip().splitlines()[0].rstrip(".")
+    group = parser.add_argument_group(title[:1].lower() + title[1:])
     for item in dataclasses.fields(cls):
         if not item.init or item.name in exclude:
             continue
@@ -146,6 +148,7 @@ def add_options(
         help_text = item.metadata.get("help", "")
         bound = field_bound(item)
         ranged = {} if bound is None else {"action": InRange, "bound": bound}
+        interval = "" if bound is None else f"; {bound.interval()}"
         group.add_argument(
             _flag(prefix, item.name),
             dest=_dest(prefix, item.name),
@@ -153,9 +156,8 @@ def add_options(
             choices=choices,
             default=None,
             metavar=None if choices else ("BOOL" if convert is _bool else _METAVARS[convert]),
-            help=f"{help_text} (default: {item.default}"
-            + ("" if bound is None else f"; {bound.interval()}")
-            + ")",
+            # argparse formats help with %: a "3 %" in the text is a literal per cent sign
+            help=f"{help_text} (default: {item.default}{interval})".replace("%", "%%"),
             **ranged,
         )
 

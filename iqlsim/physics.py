@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Callable
 
 import numpy as np
-from tqdm import tqdm
 
 from iqlsim.claims import BASELINES, TABLE_ORDER, verdict_cell
 from iqlsim.planner.algorithms import algo_label
@@ -33,7 +33,7 @@ from iqlsim.records import counted, fixed_budget, protocol_of
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.result import METRIC_KEYS
-from iqlsim.stats import BOOTSTRAP_SEED, Comparison, Verdict, judge_family, mean_sd
+from iqlsim.stats import BOOTSTRAP_SEED, Comparison, Verdict, judge_family, mean_sd, mean_sd_text
 from iqlsim.workers import map_in_workers
 from iqlsim.worlds import World
 from iqlsim.worlds.frames import world_frame
@@ -170,15 +170,15 @@ def simulate_runs(
     runs: list[dict],
     config: SimConfig,
     jobs: int = 1,
-    progress: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[dict]:
     """Simulate every run's ``waypoints`` (cells) and return its physics dict, in the order of ``runs``.
 
     ``world_by_name`` maps each run's ``world`` to the loaded :class:`World`. ``jobs`` > 1 uses
     that many worker processes (``ProcessPoolExecutor``), each run in a fresh physics client, so
     the results do not depend on ``jobs``; runs with the same path on the same world are driven
-    once (the physics is deterministic) and given copies of its result. ``progress`` shows a
-    tqdm bar on stderr. Raises
+    once (the physics is deterministic) and given copies of its result. ``progress(done, total)``
+    is told each time a distinct path has been driven (``total`` of them). Raises
     :class:`SimError` for a run on an unknown world or a config the robot cannot use.
     """
     tasks = []
@@ -201,25 +201,25 @@ def simulate_runs(
             unique[key] = len(distinct)
             distinct.append(task)
         slots.append(unique[key])
-    bar = tqdm(total=len(distinct), desc="physics", unit="path", disable=not progress, leave=False)
-    try:
-        if jobs <= 1 or len(distinct) <= 1:
-            driven = []
-            for task in distinct:
-                driven.append(_simulate_one(task))
-                bar.update()
-        else:
-            # iqlsim.workers: the workers end with the command, and a run whose worker died is
-            # driven again alone; one that kills its worker every time is recorded as lost.
-            driven = map_in_workers(
-                _simulate_one,
-                distinct,
-                jobs,
-                on_result=lambda *_: bar.update(),
-                on_lost=lambda _: _no_path(LOST),
-            )
-    finally:
-        bar.close()
+    finished = 0
+
+    def one_done(*_) -> None:
+        nonlocal finished
+        finished += 1
+        if progress is not None:
+            progress(finished, len(distinct))
+
+    if jobs <= 1 or len(distinct) <= 1:
+        driven = []
+        for task in distinct:
+            driven.append(_simulate_one(task))
+            one_done()
+    else:
+        # iqlsim.workers: the workers end with the command, and a run whose worker died is
+        # driven again alone; one that kills its worker every time is recorded as lost.
+        driven = map_in_workers(
+            _simulate_one, distinct, jobs, on_result=one_done, on_lost=lambda _: _no_path(LOST)
+        )
     return [copy.deepcopy(driven[slot]) for slot in slots]
 
 
@@ -427,21 +427,22 @@ def physics_report_section(
         header = ["planner", "reached", *means, "collisions (all runs)"]
         lines.append("| " + " | ".join(header) + " |")
         lines.append("|" + "---|" * len(header))
+        peaks = []  # each planner's mean torque peak, for the note below the table
         for algo, algo_runs in by_algo.items():
             done = [run for run in algo_runs if run["physics"].get("reached_goal")]
             cells = [algo_label(algo), f"{len(done)}/{len(algo_runs)}"]
+            peak = [
+                v for run in done if (v := metric_value(run["physics"], "torque_peak_nm", True)) is not None
+            ]
+            if peak:
+                peaks.append(sum(peak) / len(peak))
             for _, key, per_wheel in PHYSICS_COLUMNS:
                 if key == "collisions":
                     continue  # counted over every run, in the last column
                 values = [
                     v for run in done if (v := metric_value(run["physics"], key, per_wheel)) is not None
                 ]
-                if values:
-                    mean, sd = mean_sd(values)
-                    d = PHYSICS_DECIMALS[key]
-                    cells.append(f"{mean:.{d}f} ± {sd:.{d}f}" if len(values) > 1 else f"{mean:.{d}f}")
-                else:
-                    cells.append("–")
+                cells.append(mean_sd_text(values, PHYSICS_DECIMALS[key], empty="–"))
             collisions = sum(int(run["physics"].get("collisions") or 0) for run in algo_runs)
             cells.append(str(collisions))
             lines.append("| " + " | ".join(cells) + " |")
@@ -454,6 +455,13 @@ def physics_report_section(
                     cells.append("–" if value is None else f"{value:.{PHYSICS_DECIMALS[key]}f}")
             cells.append(str(int(physics.get("collisions") or 0)))
             lines.append("| " + " | ".join(cells) + " |")
+        if len(peaks) > 1 and max(peaks) - min(peaks) <= 0.01 * max(peaks):
+            lines += [
+                "",
+                f"The torque peak is the same for every planner here (within 1%: {max(peaks):.4f} N m): the "
+                "controller's acceleration limit sets it, and every plan reaches that limit, so it says nothing "
+                "about the paths; torque RMS and energy are what the paths change.",
+            ]
         baselines = [b for b in BASELINES if b in by_algo]
         if "iql" in by_algo and baselines:
             verdicts = physics_claims(by_algo)

@@ -123,6 +123,57 @@ class _Reporter:
         self.close()
 
 
+class CountProgress(_Reporter):
+    """A phase made of like items (plans driven, frames of a video, figures drawn): a bar of
+    ``total`` (a plain count where it is None) on a terminal, ``PREFIX: WHAT: DONE/TOTAL UNIT, T s``
+    every :data:`LINE_INTERVAL_S` otherwise, and a last line at the end if any was printed.
+    Call :meth:`update` as items finish, :meth:`close` (or leave the ``with`` block) at the end."""
+
+    def __init__(
+        self,
+        prefix: str,
+        what: str,
+        total: int | None,
+        unit: str,
+        quiet: bool = False,
+        stream: TextIO | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        super().__init__(prefix, quiet, stream, clock)
+        self.what, self.total, self.unit = what, total, unit
+        self.done = 0
+        if self.mode == "bar":
+            self.bar = tqdm(
+                total=total, unit=f" {unit}", desc=what, file=self.stream, dynamic_ncols=True, leave=False
+            )
+
+    def _text(self) -> str:
+        of = "" if self.total is None else f"/{self.total:,}"
+        return f"{self.what}: {self.done:,}{of} {self.unit}"
+
+    def update(self, n: int = 1) -> None:
+        self.done += n
+        if self.bar is not None:
+            _advance(self.bar, self.done)
+        elif self._line_due():
+            self._line(self._text())
+
+    def set(self, done: int, total: int | None = None) -> None:
+        """Move to ``done`` items (a count reported rather than counted), of ``total`` if the
+        phase now knows it."""
+        if total is not None and total != self.total:
+            self.total = total
+            if self.bar is not None:
+                self.bar.total = total
+        self.update(done - self.done)
+
+    def close(self) -> None:
+        if self.mode == "lines" and self.lines:
+            self._line(f"{self._text()}, done")
+            self.lines = 0
+        super().close()
+
+
 class RunProgress(_Reporter):
     """One training run (``iqlsim plan``, ``iqlsim run``): its episodes (a bar of the episode
     limit), steps and the greedy path's length. Call it with each :class:`TrainProgress`."""
@@ -288,6 +339,16 @@ FIELD_TRAP = (
     " (IQL's field, Eq. 2-3, and Alg. 2's moves towards the goal lead it into dead ends on mazes and large "
     "maps, docs/planner.md)"
 )
+
+
+def shortfall(regret: dict[str, Any]) -> str:
+    """How far a path's return falls short of its optimum's (a ``regret`` dict of plan.json): a
+    share of the optimum where the optimum is at least as large as the shortfall, otherwise in
+    the reward's own units, since a share of a return near 0 ("1460.5%") says nothing."""
+    relative, absolute = regret.get("relative_regret"), regret["regret"]
+    if relative is not None and relative <= 1.0:
+        return _share(relative)
+    return f"{absolute:.2f} (in reward; the optimum's return is only {regret['optimum_return']:.2f})"
 
 
 def _share(relative: float) -> str:

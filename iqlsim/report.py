@@ -45,7 +45,7 @@ from iqlsim.records import (
     restricted,
     values,
 )
-from iqlsim.stats import FAMILY_LEVEL, Comparison, judge, mean_sd
+from iqlsim.stats import FAMILY_LEVEL, Comparison, judge, mean_sd, mean_sd_text
 
 STATE_LABELS = {
     "cell": "cell states (the paper's: the learner sees only the grid cell)",
@@ -62,13 +62,9 @@ def ordered(algos: Sequence[str]) -> list[str]:
 
 
 def _cell(values_: Sequence[float], digits: int = 1, exact: bool = False, lower_bound: bool = False) -> str:
-    if not values_:
-        return "n/a"
-    mean, sd = mean_sd(values_)
-    at_least = "≥ " if lower_bound else ""
-    if exact or sd <= 1e-9 * max(1.0, abs(mean)):  # no spread (float noise is none)
-        return f"{at_least}{mean:,.{digits}f}"
-    return f"{at_least}{mean:,.{digits}f} ± {sd:,.{digits}f}"
+    if exact and values_:
+        return f"{mean_sd(values_)[0]:,.{digits}f}"
+    return mean_sd_text(values_, digits, lower_bound)
 
 
 COLUMNS = (

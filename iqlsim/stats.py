@@ -23,6 +23,23 @@ def mean_sd(values: Sequence[float]) -> tuple[float, float]:
     return float(data.mean()), float(data.std(ddof=1)) if data.size > 1 else 0.0
 
 
+def mean_sd_text(values: Sequence[float], digits: int, lower_bound: bool = False, empty: str = "n/a") -> str:
+    """``mean ± sd`` as every report table prints it: ``empty`` for no values and ``not finite``
+    where one is NaN or infinite (never ``nan ± nan``), the mean alone for one value or no
+    spread (a spread below 1e-9 of the mean is float noise, not ``± 1.17e-16``), ``≥`` before a
+    lower bound; thousands separated."""
+    data = [float(v) for v in values]
+    if not data:
+        return empty
+    if not all(math.isfinite(v) for v in data):
+        return "not finite"
+    mean, sd = mean_sd(data)
+    at_least = "≥ " if lower_bound else ""
+    if len(data) == 1 or sd <= 1e-9 * max(1.0, abs(mean)):
+        return f"{at_least}{mean:,.{digits}f}"
+    return f"{at_least}{mean:,.{digits}f} ± {sd:,.{digits}f}"
+
+
 @dataclass(frozen=True)
 class Difference:
     """mean(a) - mean(b) with a percentile-bootstrap confidence interval and the two-sided

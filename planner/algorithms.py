@@ -23,13 +23,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from itertools import combinations
-from typing import Literal
-
-import numpy as np
+from typing import TYPE_CHECKING, Literal
 
 from iqlsim.planner.config import ALGORITHMS, REFERENCES, ConfigError
-from iqlsim.planner.field import potential_field, wave_activity
-from iqlsim.planner.model import N_HEADINGS, NO_HEADING, GridModel
+
+if TYPE_CHECKING:  # the table of learners is names only: the command line reads it without numpy
+    import numpy as np
+
+    from iqlsim.planner.model import GridModel
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,8 @@ assert tuple(_TABLE)[: len(ALGORITHMS)] == ALGORITHMS
 VARIANTS = tuple(algorithm.name for algorithm in VARIANT_TABLE)
 #: Every learner a run may name: the paper's four, then the ablation's variants.
 LEARNERS = ALGORITHMS + VARIANTS
+#: Every name ``--algo`` takes: the learners, then the exact references.
+ALL_ALGOS = LEARNERS + REFERENCES
 #: The ablation's rows in order: the 2^3 combinations of IQL's parts on CQL, then the wave prior.
 ABLATION = ("cql", *VARIANTS[:-1], "iql", VARIANTS[-1])
 
@@ -121,6 +124,8 @@ def nnql_reward_prior(model: GridModel) -> np.ndarray:
     m moves from the goal (the reward is paid on the move into it), 0 at the goal itself
     (terminal) and where the goal cannot be reached. It is the wave of
     :func:`planner.field.wave_activity` with one gamma per move, scaled by the goal reward."""
+    from iqlsim.planner.field import wave_activity
+
     config = model.config
     activity = wave_activity(model, config.gamma, per_move=True)  # gamma^m, 1 at the goal
     value = config.goal_reward * activity / config.gamma
@@ -135,6 +140,11 @@ def initial_q_table(model: GridModel, algorithm: Algorithm) -> np.ndarray:
     potential field U (Eq. 2) or the scaled settled wave activity x. On cell states the
     reward's turn term has no previous move to refer to, so the row of "no heading yet" is used.
     """
+    import numpy as np
+
+    from iqlsim.planner.field import potential_field, wave_activity
+    from iqlsim.planner.model import N_HEADINGS, NO_HEADING
+
     config = model.config
     n_obs = model.n_obs(config.state)
     if algorithm.init == "zeros":

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from iqlsim.bounds import Bound, field_bound
-from iqlsim.worlds.world import MAX_SIDE_CELLS
+from iqlsim.worlds.limits import MAX_SIDE_CELLS
 
 ALGORITHMS = ("cql", "sarsa", "nnql", "iql")
 REFERENCES = ("shortest", "optimal")

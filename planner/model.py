@@ -15,7 +15,6 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from iqlsim.planner.budget import Budget, map_budget
@@ -54,6 +53,8 @@ def clearance_cells(obstacles: np.ndarray) -> np.ndarray:
     padded[1:-1, 1:-1] = ~obstacles
     # DIST_MASK_PRECISE is the exact Euclidean transform; squared lattice distances are integers,
     # so rounding the float32 square and taking a float64 root gives the exact value.
+    import cv2  # here, not at the top: building the parser never needs opencv
+
     distance = cv2.distanceTransform(padded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
     return np.sqrt(np.rint(distance.astype(np.float64) ** 2))
 
@@ -65,6 +66,8 @@ def obstacle_distance_cells(obstacles: np.ndarray, border: bool) -> np.ndarray:
     if not obstacles.any():
         return np.full(obstacles.shape, np.inf)
     free = (~obstacles).astype(np.uint8)
+    import cv2
+
     distance = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     return np.sqrt(np.rint(distance.astype(np.float64) ** 2))
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from iqlsim.planner.algorithms import LEARNERS, get_algorithm
+from iqlsim.planner.algorithms import get_algorithm
 from iqlsim.planner.config import REFERENCES, PlannerConfig
 from iqlsim.planner.metrics import path_metrics
 from iqlsim.planner.model import GridModel, build_model
@@ -26,8 +26,6 @@ from iqlsim.planner.train import RunSpec, TrainProgress, TrainResult, train_batc
 from iqlsim.worlds import World
 from iqlsim.worlds.frames import world_frame
 from iqlsim.worlds.world import portable_source
-
-ALL_ALGOS = LEARNERS + REFERENCES
 
 
 @dataclass(frozen=True)

@@ -6,11 +6,20 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3.11}
 command -v "$PYTHON" >/dev/null 2>&1 || PYTHON=python3
+step() { echo "main.sh: $*" >&2; }
 # (Re)install when the environment is new or pyproject.toml changed since the last install.
 if [ ! -x .venv/bin/iqlsim ] || [ pyproject.toml -nt .venv/.installed ]; then
-    [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
+    if [ ! -x .venv/bin/python ]; then
+        step "[1/4] creating the virtual environment .venv with $("$PYTHON" --version 2>&1)"
+        "$PYTHON" -m venv .venv
+    fi
+    step "[2/4] installing iqlsim and its test tools into .venv (first run only: about 2 minutes; pip lists each package)"
     .venv/bin/python -m pip install --quiet --upgrade pip
-    .venv/bin/python -m pip install --quiet -e ".[test]"
+    # pip's "Collecting" lines show what it is fetching; its errors (stderr) pass unfiltered, and
+    # with pipefail a failed install stops the script.
+    .venv/bin/python -m pip install --progress-bar off -e ".[test]" | { grep -E '^(Collecting|Successfully)' || true; }
+    step "[3/4] compiling the planner's numba kernels into their cache (once: about 7 s)"
+    .venv/bin/python -m iqlsim.planner.precompile
     touch .venv/.installed
 fi
 out=${IQLSIM_OUT:-runs/main}
@@ -19,6 +28,7 @@ defaults=()
 [[ " $* " == *" --world "* ]] || defaults+=(--world two_walls)
 [[ " $* " == *" --protocols "* ]] || defaults+=(--protocols anneal,paper)
 [[ " $* " == *" --robot "* || " $* " == *" --robots "* ]] || defaults+=(--robot burger)
+step "[4/4] the main job: iqlsim compare ${defaults[*]} --runs 10 --simulate --out $out $* (a few minutes; progress below)"
 .venv/bin/iqlsim compare "${defaults[@]}" --runs 10 --simulate --out "$out" "$@"
 echo "report: $out/report.md"
 if [[ " $* " != *" --runs "* ]]; then

@@ -21,6 +21,10 @@ from iqlsim.sim.errors import SimError
 if TYPE_CHECKING:
     from iqlsim.worlds import World
 
+FIT = "fit"
+"""``--cell-size fit``: the world's cells, enlarged to the centimetre as far as the robot needs
+(:func:`sim.fit.scaled`)."""
+
 CollisionPolicy = Literal["stop", "continue"]
 ChassisShape = Literal["cylinder", "box"]
 Renderer = Literal["auto", "tiny", "egl"]

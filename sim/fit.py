@@ -19,15 +19,13 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from iqlsim.sim.config import SimConfig
+from iqlsim.sim.config import FIT, SimConfig
 from iqlsim.sim.errors import SimError
 from iqlsim.worlds import World
 from iqlsim.worlds.cspace import bottleneck, clearance_cells, inflate, passing_cell_size_m
 from iqlsim.worlds.frames import world_frame
 from iqlsim.worlds.lattice import reachable
 
-FIT = "fit"
-"""``--cell-size fit``: the world's cells, enlarged to the centimetre as far as the robot needs."""
 METRIC_FORMATS = ("ros_map_server", "png")
 """Imported maps whose cells are metres of a real map, which scaling would falsify."""
 

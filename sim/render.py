@@ -14,7 +14,7 @@ import math
 import os
 import pkgutil
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,8 +24,8 @@ import matplotlib
 matplotlib.use("Agg")  # headless: no display on this machine or in CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import pybullet  # noqa: E402
 
+from iqlsim.sim.bullet import pybullet  # noqa: E402
 from iqlsim.sim.config import SimConfig  # noqa: E402
 from iqlsim.sim.errors import SimError  # noqa: E402
 from iqlsim.sim.quiet import silenced_c_output  # noqa: E402
@@ -590,8 +590,15 @@ def snapshots(
         studio.close()
 
 
-def encode_video(world: World, config: SimConfig, planned_m: np.ndarray, trace: Trace) -> bytes:
-    """An MP4 of the run seen from above, ``video_fps`` frames per simulated second, as bytes.
+def encode_video(
+    world: World,
+    config: SimConfig,
+    planned_m: np.ndarray,
+    trace: Trace,
+    on_frames: Callable[[int, int], None] | None = None,
+) -> bytes:
+    """An MP4 of the run seen from above, ``video_fps`` frames per simulated second, as bytes;
+    ``on_frames(done, total)`` is told after each frame (for progress).
 
     H.264 (yuv420p, the form browsers and GitHub play) through the ffmpeg binary that the
     imageio-ffmpeg wheel ships, single-threaded and bit-exact so the same run gives the same
@@ -607,7 +614,7 @@ def encode_video(world: World, config: SimConfig, planned_m: np.ndarray, trace: 
     try:
         with tempfile.TemporaryDirectory(prefix="iqlsim-video-") as folder:
             tmp = str(Path(folder) / "video.mp4")
-            for row in rows:
+            for done, row in enumerate(rows, start=1):
                 frame = studio.top(
                     planned_m,
                     trace.xy[: row + 1],
@@ -633,6 +640,8 @@ def encode_video(world: World, config: SimConfig, planned_m: np.ndarray, trace: 
                     )
                     writer.send(None)  # start ffmpeg
                 writer.send(np.ascontiguousarray(frame, dtype=np.uint8))
+                if on_frames is not None:
+                    on_frames(done, len(rows))
             if writer is not None:
                 writer.close()
                 writer = None
@@ -645,27 +654,41 @@ def encode_video(world: World, config: SimConfig, planned_m: np.ndarray, trace: 
         studio.close()
 
 
-def torque_figure(trace: Trace, config: SimConfig):
-    """Wheel torques over time (matplotlib figure), with the motor limit when it is in view."""
-    figure, axis = plt.subplots(figsize=(7.0, 3.2))
+def _run_title(axis, title: str, caption: Sequence[str]) -> None:
+    """The plot's title, then the run it shows (world, planner and seed, robot: the snapshot's
+    caption lines), so that a plot read on its own says whose run it is."""
+    axis.set_title("\n".join([title, *caption]), fontsize=9, loc="left")
+
+
+def torque_figure(trace: Trace, config: SimConfig, caption: Sequence[str] = ()):
+    """Wheel torques over time (matplotlib figure), with the motor limit (±) always drawn: how
+    far below it the run stays is part of what the plot shows. ``caption``: the run's lines."""
+    figure, axis = plt.subplots(figsize=(7.0, 3.2 + 0.16 * len(caption)))
     axis.step(trace.t, trace.torque_left, where="pre", label="left wheel", linewidth=1.0)
     axis.step(trace.t, trace.torque_right, where="pre", label="right wheel", linewidth=1.0)
-    peak = float(np.max(np.abs(np.concatenate([trace.torque_left, trace.torque_right]))))
-    if peak > 0.5 * config.motor_torque_limit_nm:
-        for sign in (1, -1):
-            axis.axhline(sign * config.motor_torque_limit_nm, color="grey", linestyle="--", linewidth=0.8)
+    limit = config.motor_torque_limit_nm
+    for sign in (1, -1):
+        axis.axhline(
+            sign * limit,
+            color="grey",
+            linestyle="--",
+            linewidth=0.8,
+            label=f"motor limit ±{limit:g} N m" if sign > 0 else None,
+        )
+    axis.set_ylim(-1.15 * limit, 1.15 * limit)
     axis.set_xlabel("time (s)")
     axis.set_ylabel("applied wheel torque (N m)")
-    axis.set_title("Wheel torque, as applied by the physics")
+    _run_title(axis, "Wheel torque, as applied by the physics", caption)
     axis.grid(alpha=0.3)
     axis.legend(loc="upper right", fontsize=8)
     figure.tight_layout()
     return figure
 
 
-def clearance_figure(trace: Trace, config: SimConfig):
-    """Clearance over time (matplotlib figure), with the near-obstacle margin and zero."""
-    figure, axis = plt.subplots(figsize=(7.0, 3.2))
+def clearance_figure(trace: Trace, config: SimConfig, caption: Sequence[str] = ()):
+    """Clearance over time (matplotlib figure), with the near-obstacle margin and zero.
+    ``caption``: the run's lines."""
+    figure, axis = plt.subplots(figsize=(7.0, 3.2 + 0.16 * len(caption)))
     axis.plot(trace.t, trace.clearance, color="tab:green", linewidth=1.2, label="clearance")
     axis.axhline(
         config.near_obstacle_margin_m,
@@ -677,7 +700,7 @@ def clearance_figure(trace: Trace, config: SimConfig):
     axis.axhline(0.0, color="tab:red", linewidth=0.9, label="contact")
     axis.set_xlabel("time (s)")
     axis.set_ylabel("clearance (m)")
-    axis.set_title("Distance from the robot to the nearest obstacle or wall")
+    _run_title(axis, "Distance from the robot to the nearest obstacle or wall", caption)
     axis.set_ylim(bottom=min(-0.02, float(np.min(trace.clearance)) - 0.02))
     axis.grid(alpha=0.3)
     axis.legend(loc="upper right", fontsize=8)

@@ -10,8 +10,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-import pybullet
-
+from iqlsim.sim.bullet import pybullet
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.scene import ALL_GROUPS, FLOOR_GROUP, ROBOT_GROUP, WHEEL_GROUP
 

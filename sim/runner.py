@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,7 +99,12 @@ def check_path_length(world: World, waypoints_m: np.ndarray, source: str) -> Non
         )
 
 
-def simulate(world: World, waypoints_m: np.ndarray, config: SimConfig) -> SimRun:
+def simulate(
+    world: World,
+    waypoints_m: np.ndarray,
+    config: SimConfig,
+    on_time: Callable[[float], None] | None = None,
+) -> SimRun:
     """Drive ``waypoints_m`` ((N, 2) metres, world frame, start to goal) in ``world``.
 
     Deterministic: a fresh physics client and scene for every call, no randomness, so the same
@@ -106,6 +112,8 @@ def simulate(world: World, waypoints_m: np.ndarray, config: SimConfig) -> SimRun
     the goal, a collision (policy ``stop``), the stuck detector or the time limit, and a run
     still going after ``config.wall_clock_limit_s`` of real time ends as ``wall_clock`` (the one
     outcome that depends on the machine's speed, and only for a run that long).
+    ``on_time(seconds)`` is told the simulated time every :data:`CLOCK_EVERY_STEPS` control
+    steps (for progress; it changes nothing).
     """
     points = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
     if len(points) < 2:
@@ -128,9 +136,12 @@ def simulate(world: World, waypoints_m: np.ndarray, config: SimConfig) -> SimRun
             if terminated or truncated:
                 failure = info["failure"]
                 break
-            if step % CLOCK_EVERY_STEPS == 0 and time.monotonic() > deadline:
-                failure = "wall_clock"
-                break
+            if step % CLOCK_EVERY_STEPS == 0:
+                if time.monotonic() > deadline:
+                    failure = "wall_clock"
+                    break
+                if on_time is not None:
+                    on_time(step * config.control_dt_s)
         else:
             failure = info["failure"]
     finally:

@@ -23,9 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
 
+from iqlsim.sim.bullet import BulletClient, pybullet
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.footprint_index import FootprintIndex, point_rectangle_distances
 from iqlsim.worlds import World

@@ -86,3 +86,13 @@ def test_simulate_without_world_names_what_is_wrong_with_the_plan(tmp_path, caps
     assert main(["simulate", "--plan", str(plan), "--out", str(tmp_path / "s")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and says in err and not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("command", ["plan", "run", "simulate", "compare"])
+def test_help_groups_say_what_their_options_are_not_which_class_holds_them(capsys, command):
+    assert main([command, "--help"]) == 0
+    titles = [line for line in capsys.readouterr().out.splitlines() if line and not line[0].isspace()]
+    assert titles and not any("Config" in line for line in titles), titles
+    assert any(
+        line.startswith(("robot, controller", "hyper-parameters of the grid learners")) for line in titles
+    )

@@ -292,13 +292,13 @@ def test_a_dense_path_from_another_planner_drives(tmp_path, capsys):
 
 
 def test_a_path_longer_than_its_world_allows_is_refused_before_any_training(tmp_path, capsys, monkeypatch):
-    import iqlsim.commands.compare as compare
+    import iqlsim.planner.plan as planner  # compare imports plan_many from it when it runs
 
     def no_training(*args, **kwargs):
         raise AssertionError("trained before the path was checked")
 
-    monkeypatch.setattr(compare, "plan_many", no_training)
-    world, _ = _shortest_run()
+    world, _ = _shortest_run()  # plans the path's route: before training is forbidden
+    monkeypatch.setattr(planner, "plan_many", no_training)
     long = _csv(tmp_path / "long.csv", _back_and_forth(world, 300))
     says = "long.csv: a path of", "m, longer than a plan on world 'two_walls' can be"
     for command in (

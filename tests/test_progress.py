@@ -24,6 +24,7 @@ from iqlsim.planner.train import (
 from iqlsim.planner.train_loop import train_one_with_q
 from iqlsim.progress import (
     BatchProgress,
+    CountProgress,
     RunProgress,
     progress_mode,
     unconverged_hint,
@@ -280,3 +281,42 @@ def test_a_fixed_budget_run_short_of_its_optimum_says_by_how_much():
     hint = unconverged_hint(record)
     assert unconverged_reason(record) == "short"
     assert "is 18.3% below its own exact optimum (within 0.5% counts)" in hint and "Alg. 2" in hint
+
+
+def test_a_counted_phase_prints_a_line_every_interval_and_a_last_one():
+    stream, clock = io.StringIO(), Clock()
+    with CountProgress(
+        "iqlsim compare", "driving (burger)", None, "paths", stream=stream, clock=clock
+    ) as phase:
+        phase.set(3, 84)
+        clock.now += progress.LINE_INTERVAL_S
+        phase.update()
+        clock.now += 1.0
+        phase.update()  # too soon: no line
+    assert stream.getvalue().splitlines() == [
+        "iqlsim compare: driving (burger): 4/84 paths, 5 s",
+        "iqlsim compare: driving (burger): 5/84 paths, done, 6 s",
+    ]
+
+
+def test_a_counted_phase_is_silent_when_quick_or_quiet_and_a_bar_on_a_terminal():
+    for quiet, clock_step in ((False, 0.5), (True, 60.0)):
+        stream, clock = io.StringIO(), Clock()
+        with CountProgress("iqlsim simulate", "driving", None, "s simulated", quiet, stream, clock) as phase:
+            for seconds in range(3):
+                clock.now += clock_step
+                phase.set(seconds)
+        assert stream.getvalue() == ""
+    terminal = Terminal()
+    with CountProgress("iqlsim simulate", "drawing video.mp4", None, "frames", stream=terminal) as phase:
+        phase.set(7, 30)
+    assert "drawing video.mp4" in terminal.getvalue() and "7/30" in terminal.getvalue()
+
+
+def test_a_shortfall_is_a_share_of_the_optimum_only_where_that_share_means_something():
+    from iqlsim.progress import shortfall
+
+    assert shortfall({"regret": 3.9, "relative_regret": 0.1, "optimum_return": 39.0}) == "10.0%"
+    assert shortfall({"regret": 0.02, "relative_regret": 0.0005, "optimum_return": 40.0}) == "0.05%"
+    near_zero = shortfall({"regret": 0.4381, "relative_regret": 14.605, "optimum_return": 0.03})
+    assert "%" not in near_zero and near_zero.startswith("0.44 (in reward") and "0.03" in near_zero

@@ -182,7 +182,9 @@ def test_physics_tables_print_each_kind_of_figure_one_way_never_in_scientific_no
     section = physics_report_section(runs)
     table = "\n".join(line for line in section.splitlines() if line.startswith("|"))
     assert "e-" not in table and "e+" not in table
-    assert "| CQL | 3/3 | 0.0065 ± 0.0000 |" in table and "| optimal | 1/1 | 0.0065 |" in table
+    assert (
+        "| CQL | 3/3 | 0.0065 |" in table and "| optimal | 1/1 | 0.0065 |" in table
+    )  # no "± 0.0000" of noise
     keys = [key for _, key, _ in PHYSICS_COLUMNS if key != "collisions"]
     for key, decimals in zip(keys, decimals_by_column(table)[2:]):
         assert decimals == {PHYSICS_DECIMALS[key]}, key
@@ -615,7 +617,22 @@ def test_report_links_the_snapshots_already_in_out(simulated_results, tmp_path):
     assert (out / "snapshot_two_walls_cell_optimal.png").read_bytes() == b"a snapshot compare made"
 
 
-def test_report_redraws_the_figures_of_a_compare_byte_for_byte(tmp_path):
+def test_report_into_a_new_folder_copies_the_snapshots_beside_the_results_and_says_what_it_lacks(
+    simulated_results, tmp_path, capsys
+):
+    from iqlsim.cli import main
+
+    png = b"\x89PNG\r\n\x1a\n" + b"a snapshot compare made"
+    (simulated_results.parent / "snapshot_two_walls_cell_optimal.png").write_bytes(png)
+    out = tmp_path / "new"
+    assert main(["report", str(simulated_results), "--out", str(out)]) == 0
+    assert (out / "snapshot_two_walls_cell_optimal.png").read_bytes() == png
+    assert "](snapshot_two_walls_cell_optimal.png)" in (out / "report.md").read_text()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "snapshot(s) are neither in" in err[0] and "compare --simulate" in err[0]
+
+
+def test_report_redraws_the_figures_of_a_compare_byte_for_byte(tmp_path, capsys):
     from iqlsim.cli import main
 
     world = tmp_path / "small.yaml"
@@ -636,7 +653,12 @@ def test_report_redraws_the_figures_of_a_compare_byte_for_byte(tmp_path):
         "--quiet",
     ]
     assert main([*args, "--out", str(first)]) == 0
+    said = capsys.readouterr().out
     assert main(["report", str(first / "results.json"), "--out", str(again)]) == 0
+    # both commands count the same runs the same way
+    assert "(2 learner runs and 2 reference paths" in said and "(2 learner runs and 2 reference paths)" in (
+        capsys.readouterr().out
+    )
     for stem in FIGURES[:3]:
         for suffix in (".png", ".svg"):
             assert (again / f"{stem}{suffix}").read_bytes() == (first / f"{stem}{suffix}").read_bytes(), (
@@ -647,7 +669,9 @@ def test_report_redraws_the_figures_of_a_compare_byte_for_byte(tmp_path):
 def test_report_draws_each_robots_driven_paths_on_the_cells_that_robot_drove_on(monkeypatch, tmp_path):
     import matplotlib.pyplot as plt
 
-    import iqlsim.commands.report as report_command
+    import iqlsim.commands.report
+    import iqlsim.io
+    import iqlsim.physics  # the report command imports what it draws with from these when it runs
 
     drawn = []
 
@@ -655,8 +679,8 @@ def test_report_draws_each_robots_driven_paths_on_the_cells_that_robot_drove_on(
         drawn.append((title.rsplit("robot ", 1)[1], world.cell_size_m))
         return plt.figure()
 
-    monkeypatch.setattr(report_command, "driven_paths_figure", record)
-    monkeypatch.setattr(report_command, "encode_figure", lambda figure: (plt.close(figure), (b"", b""))[1])
+    monkeypatch.setattr(iqlsim.physics, "driven_paths_figure", record)
+    monkeypatch.setattr(iqlsim.io, "encode_figure", lambda figure: (plt.close(figure), (b"", b""))[1])
     physics = {"reached_goal": True, "failure": None, "driven_path_m": [[0.5, 0.5], [1.0, 1.0]]}
     runs = [
         {
@@ -674,5 +698,22 @@ def test_report_draws_each_robots_driven_paths_on_the_cells_that_robot_drove_on(
         {"name": "burger", "cell_size_m": {"two_walls": 0.5}},
         {"name": "husky", "cell_size_m": {"two_walls": 1.6}},  # --cell-size fit: cells of its own
     ]
-    report_command._pictures(runs, ["two_walls"], ["cell"], ["cql"], ["settled"], robots, tmp_path)
+    iqlsim.commands.report._pictures(
+        runs, ["two_walls"], ["cell"], ["cql"], ["settled"], robots, tmp_path, None
+    )
     assert drawn == [("burger", 0.5), ("husky", 1.6)]
+
+
+def test_a_torque_peak_that_every_planner_shares_is_said_to_say_nothing_about_the_paths():
+    from iqlsim.physics import physics_report_section
+
+    runs = [
+        {"world": "two_walls", "algo": algo, "state": "cell", "seed": 0, "converged": True,
+         "physics": physics_of(rms, 0.149)}
+        for algo, rms in (("cql", 0.0065), ("iql", 0.0071))
+    ]  # fmt: skip
+    for run in runs:  # the burger's 0.2006 N m, whatever the path
+        run["physics"]["torque_peak_nm"] = {"left": 0.2006, "right": 0.2006, "total": 0.2006}
+    assert "the same for every planner here (within 1%: 0.2006 N m)" in physics_report_section(runs)
+    runs[1]["physics"]["torque_peak_nm"] = {"left": 0.25, "right": 0.25, "total": 0.25}
+    assert "the same for every planner here" not in physics_report_section(runs)

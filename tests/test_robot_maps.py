@@ -95,10 +95,14 @@ def test_a_native_world_too_tight_for_a_robot_is_refused_before_training(tmp_pat
 @pytest.mark.physics
 @pytest.mark.parametrize("robot", ROBOTS)
 @pytest.mark.parametrize("world", ["two_walls", "mixed_obstacles"])
-def test_the_four_robots_drive_both_paper_worlds(tmp_path, robot, world):
+def test_the_four_robots_drive_both_paper_worlds(tmp_path, capsys, robot, world):
     out = tmp_path / "run"
     args = ["run", "--world", world, "--algo", "iql", "--protocol", "paper", "--robot", robot]
     assert main([*args, "--cell-size", "fit", "--out", str(out), "--quiet"]) == 0
+    chosen = json.loads((out / "plan.json").read_text())["cell_size_m"]
+    assert (
+        f"iqlsim run: --cell-size fit: {world} at {chosen:g} m a cell for {robot}" in capsys.readouterr().err
+    )
     sim = json.loads((out / "sim.json").read_text())
     assert sim["reached_goal"] and sim["collisions"] == 0 and sim["min_clearance_m"] > 0
     limit = resolve_robot(robot).config().motor_torque_limit_nm

@@ -201,6 +201,19 @@ def test_torque_and_clearance_plots(run, tmp_path):
         assert (tmp_path / f"{make.__name__}.png").stat().st_size > 5000
 
 
+def test_the_single_run_plots_say_whose_run_and_draw_the_motor_limit(run):
+    _, sim_run = run
+    caption = ["render: CQL, seed 3, cell states", "robot burger: TurtleBot3 Burger"]
+    for make in (torque_figure, clearance_figure):
+        title = make(sim_run.trace, CONFIG, caption).axes[0].get_title(loc="left")
+        assert title.splitlines()[1:] == caption
+    axis = torque_figure(sim_run.trace, CONFIG).axes[0]  # the limit is drawn however low the torques
+    limit = CONFIG.motor_torque_limit_nm
+    levels = sorted(line.get_ydata()[0] for line in axis.lines if line.get_linestyle() == "--")
+    assert levels == [-limit, limit] and axis.get_ylim()[1] > limit
+    assert any(text.get_text().startswith("motor limit") for text in axis.get_legend().get_texts())
+
+
 def test_driven_paths_are_small_multiples_in_metres_over_the_world(run):
     from matplotlib.image import AxesImage
 

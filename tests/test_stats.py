@@ -172,3 +172,13 @@ def test_column_percentiles_are_numpys_nanpercentile_bit_for_bit():
             warnings.simplefilter("ignore", RuntimeWarning)  # numpy warns on the all-NaN columns
             expected = np.nanpercentile(values, [25, 50, 75], axis=0)
         assert np.array_equal(column_percentiles(values, (25, 50, 75)), expected, equal_nan=True)
+
+
+def test_a_table_cell_never_prints_nan_or_float_noise():
+    from iqlsim.stats import mean_sd_text
+
+    assert mean_sd_text([], 2) == "n/a" and mean_sd_text([], 2, empty="–") == "–"
+    assert mean_sd_text([0.6060, 0.6060 + 1e-16, 0.6060], 4) == "0.6060"  # no "± 1.17e-16"
+    assert mean_sd_text([1.0, float("nan")], 2) == "not finite"
+    assert mean_sd_text([1200.0, 1400.0], 1, lower_bound=True) == "≥ 1,300.0 ± 141.4"
+    assert mean_sd_text([3.0], 2) == "3.00"

@@ -187,3 +187,13 @@ def test_fit_cell_px_keeps_big_maps_near_1536_px(side, expected):
     from iqlsim.worlds.render import fit_cell_px
 
     assert fit_cell_px(empty_world(side, side)) == expected
+
+
+def test_importing_a_scenario_file_points_at_its_map_and_scen(tmp_path, capsys):
+    scen = tmp_path / "x.scen"
+    scen.write_text("version 1\n0\tx.map\t4\t4\t0\t0\t1\t1\t1.4\n")
+    out = tmp_path / "w.yaml"
+    assert main(["world", "import", str(scen), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "MovingAI scenario file" in err and "--scen" in err
+    assert not out.exists()

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from collections import deque
 
-import cv2
 import numpy as np
 
 #: (dx, dy) of the paper's actions 1..8, stored at indices 0..7.
@@ -84,12 +83,16 @@ def reachable(obstacles: np.ndarray, start: tuple[int, int]) -> np.ndarray:
     """
     if not is_free(obstacles, *start):
         return np.zeros(obstacles.shape, dtype=bool)
+    import cv2  # here, not at the top: ``iqlsim --help`` never needs opencv
+
     _, labels = cv2.connectedComponents((~obstacles).astype(np.uint8), connectivity=4)
     return labels == labels[start[1], start[0]]
 
 
 def free_regions(obstacles: np.ndarray) -> tuple[int, np.ndarray]:
     """The connected free regions: (count, int32 labels [y, x], 0 on obstacles, 1..count)."""
+    import cv2
+
     count, labels = cv2.connectedComponents((~obstacles).astype(np.uint8), connectivity=4)
     return count - 1, labels
 

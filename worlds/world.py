@@ -19,18 +19,14 @@ import yaml
 
 from iqlsim.worlds.inputs import InputError, load_yaml, read_text, shown
 from iqlsim.worlds.lattice import reachable
+from iqlsim.worlds.limits import CELL_SIZE_RANGE_M, DEFAULT_CELL_SIZE_M, MAX_SIDE_CELLS
 
 OBSTACLE, FREE, START, GOAL = "#", ".", "S", "G"
 GRID_CHARS = OBSTACLE + FREE + START + GOAL
 KNOWN_KEYS = ("name", "description", "cell_size", "grid", "start", "goal", "metadata")
-DEFAULT_CELL_SIZE_M = 0.5
-MAX_SIDE_CELLS = 256
-"""Largest grid side accepted: the tabular planners hold (cell x heading x action) tables."""
 MAX_WORLD_BYTES = 1 << 20
 """Largest world file read: a 256x256 grid is 66 KiB, so a larger file is refused by its size
 before it is parsed."""
-CELL_SIZE_RANGE_M = (0.001, 1000.0)
-"""Smallest and largest cell a world may have: a millimetre to a kilometre."""
 
 
 @dataclass(frozen=True)

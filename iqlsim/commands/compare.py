@@ -11,56 +11,28 @@ import shlex
 import sys
 from collections import Counter
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from iqlsim.bounds import Bound
-from iqlsim.commands.plan import add_plan_options, add_quiet_option, planner_config_from_args
-from iqlsim.commands.simulate import add_world_scale_option, world_robot
+from iqlsim.commands.common import (
+    add_plan_options,
+    add_quiet_option,
+    add_world_scale_option,
+    planner_config_from_args,
+    runs_counted,
+    say_fitted,
+    world_robot,
+)
 from iqlsim.errors import UsageError
-from iqlsim.io import (
-    check_out_dir,
-    dumps_json_rows,
-    encode_figure,
-    encode_png,
-    figure_files,
-    write_files_atomic,
-)
 from iqlsim.options import InRange, add_options, from_args, seed
-from iqlsim.physics import (
-    describe_runs,
-    driven_paths_figure,
-    driven_paths_title,
-    for_robot,
-    lost_runs,
-    median_run_snapshot,
-    physics_sections,
-    picture_tag,
-    robot_entry,
-    simulate_path,
-    simulate_runs,
-    snapshot_alt,
-)
 from iqlsim.planner.algorithms import LEARNERS
 from iqlsim.planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError
-from iqlsim.planner.plan import PlanRequest, plan_many
 from iqlsim.planner.protocols import PROTOCOLS, parse_protocol
-from iqlsim.plots import figure_5a, figure_5b, learning_curves_figure, regret_curves_figure
-from iqlsim.progress import BatchProgress, batch_hint, progress_mode, unconverged_reason
-from iqlsim.report import (
-    FIGURE_5A_FILE,
-    FIGURE_5B_FILE,
-    REGRET_FIGURE,
-    REGRET_MOVES_FIGURE,
-    csv_rows,
-    report,
-)
-from iqlsim.sim.config import SimConfig
-from iqlsim.sim.fit import robot_world, scaled
-from iqlsim.sim.path_file import read_path
+from iqlsim.sim.config import FIT, SimConfig
 from iqlsim.sim.robots import DEFAULT_ROBOT, RobotError, resolve_robot
-from iqlsim.workers import EXIT_WORKER_LOST
-from iqlsim.worlds import World, resolve_world
+
+if TYPE_CHECKING:
+    from iqlsim.worlds import World
 
 DEFAULT_WORLDS = ("two_walls", "mixed_obstacles")
 MAX_JOBS = 256
@@ -106,9 +78,15 @@ def _split(text: str, option: str, allowed: tuple[str, ...], check=None) -> list
 
 
 def run(args: argparse.Namespace) -> int:
+    from iqlsim.io import check_out_dir
+    from iqlsim.planner.plan import PlanRequest, plan_many
+    from iqlsim.progress import BatchProgress
+
     out = check_out_dir(args.out)
     algos = _split(args.algos, "--algos", LEARNERS)
     states = _split(args.state, "--state", STATE_MODELS)
+    from iqlsim.worlds import resolve_world
+
     worlds = [resolve_world(spec) for spec in world_specs(args.world)]
     names = [w.name for w in worlds]
     if len(set(names)) != len(names):
@@ -158,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     )
     simulated = f" driven by {len(robots)} robot(s)," if robots else ""
     print(
-        f"wrote {out / 'report.md'}, results.json, results.csv and figures ({n_learners} runs,{simulated} "
+        f"wrote {out / 'report.md'}, results.json, results.csv and figures ({runs_counted(runs)},{simulated} "
         f"{len(pictures)} snapshots)"
     )
     warn_unconverged_runs(runs)
@@ -168,6 +146,9 @@ def run(args: argparse.Namespace) -> int:
 def _warn_lost_physics(runs: list[dict], robots: list) -> int:
     """One line on stderr per robot that lost runs' physics with their worker process (the
     report names them and leaves them out); exit code EXIT_WORKER_LOST if any, else 0."""
+    from iqlsim.physics import describe_runs, for_robot, lost_runs
+    from iqlsim.workers import EXIT_WORKER_LOST
+
     code = 0
     for robot in robots:
         lost = lost_runs(for_robot(runs, robot.config.robot))
@@ -185,6 +166,8 @@ def _warn_lost_physics(runs: list[dict], robots: list) -> int:
 def warn_unconverged_runs(runs: list[dict], stream=None) -> None:
     """One line on stderr per learner, protocol and reason of the runs that stopped unconverged:
     how many, and the option that would help (:func:`iqlsim.progress.unconverged_reason`)."""
+    from iqlsim.progress import batch_hint, unconverged_reason
+
     stream = sys.stderr if stream is None else stream
     totals = Counter((r["algo"], r["protocol"]) for r in runs if r["algo"] not in REFERENCES)
     groups = Counter((r["algo"], r["protocol"], unconverged_reason(r)) for r in runs)
@@ -203,6 +186,17 @@ def write_report_files(
 ) -> None:
     """results.json (with the command that made it), results.csv, the figures and report.md
     (written last, so a report never describes files that are not there yet)."""
+    from iqlsim.io import dumps_json_rows, encode_figure, encode_png, figure_files, write_files_atomic
+    from iqlsim.plots import figure_5a, figure_5b, learning_curves_figure, regret_curves_figure
+    from iqlsim.report import (
+        FIGURE_5A_FILE,
+        FIGURE_5B_FILE,
+        REGRET_FIGURE,
+        REGRET_MOVES_FIGURE,
+        csv_rows,
+        report,
+    )
+
     names = [name for name, _ in world_pairs]
     summary = [s for s in sections if s.startswith("## The paper's physical claims")]
     rest = [s for s in sections if s not in summary]
@@ -246,7 +240,13 @@ def write_report_files(
         for name, axis in ((REGRET_FIGURE, "episodes"), (REGRET_MOVES_FIGURE, "moves")):
             figure = regret_curves_figure(runs, names, states, algos, axis)
             files.update(figure_files(name, encode_figure(figure)))
-    for name, picture in pictures.items():  # a rendered snapshot (RGB), or a figure's (PNG, SVG)
+    for (
+        name,
+        picture,
+    ) in pictures.items():  # a rendered snapshot (RGB), a figure's (PNG, SVG), or a file's bytes
+        if isinstance(picture, bytes):
+            files[name] = picture
+            continue
         files.update(
             figure_files(name, picture) if isinstance(picture, tuple) else {name: encode_png(picture)}
         )
@@ -268,6 +268,11 @@ class _Robot:
 def _robots(args: argparse.Namespace, worlds: list[World]) -> list[_Robot]:
     """The robots that drive the plans (none without --simulate). Every robot must be able to
     cross every world, and all must plan on the same grid (the plans are made once)."""
+    import numpy as np
+
+    from iqlsim.physics import robot_entry
+    from iqlsim.sim.fit import robot_world, scaled
+
     if args.robots is not None and not args.simulate:
         raise UsageError("--robots drives the plans in pybullet: add --simulate")
     if args.robots is not None and args.robot is not None:
@@ -281,6 +286,9 @@ def _robots(args: argparse.Namespace, worlds: list[World]) -> list[_Robot]:
     for name in names:
         config = from_args(SimConfig, args, base=resolve_robot(name).config(), exclude=("robot",)).validate()
         drives = {w.name: scaled(w, args.cell_size, config) for w in worlds}
+        if args.cell_size == FIT:
+            for world in worlds:
+                say_fitted("iqlsim compare", world, drives[world.name], config.robot)
         for drive in drives.values():
             config.check_world(drive)  # the robot can be simulated there: before any training
         planned = {n: robot_world(w, config) for n, w in drives.items()}
@@ -304,6 +312,8 @@ def _robots(args: argparse.Namespace, worlds: list[World]) -> list[_Robot]:
 def _paths(args: argparse.Namespace, worlds: list[World]) -> list[dict]:
     """``--path`` files, read and checked against the one world, their length too (their physics
     comes later, after the training)."""
+    from iqlsim.sim.path_file import read_path
+
     if not args.path:
         return []
     if not args.simulate:
@@ -329,16 +339,31 @@ def _simulate(runs, worlds, states, algos, protocols, robots, paths, args):
     """Drive every run's plan in pybullet with each robot; store ``run["physics"][ROBOT]``; the
     report sections and the pictures (the median run of each planner, and all driven paths of
     each world), per robot and protocol."""
+    from iqlsim.io import encode_figure
+    from iqlsim.physics import (
+        driven_paths_figure,
+        driven_paths_title,
+        for_robot,
+        median_run_snapshot,
+        physics_sections,
+        picture_tag,
+        simulate_path,
+        simulate_runs,
+        snapshot_alt,
+    )
+    from iqlsim.progress import CountProgress, progress_mode
+
     mode = progress_mode(args.quiet, sys.stderr)
     for run in runs:
         run["physics"] = {}
     for robot in robots:
         name = robot.config.robot
-        if mode == "lines":  # the physics' own progress is a bar, shown on a terminal only
+        if mode == "lines":
             print(
                 f"iqlsim compare: driving {len(runs)} plans in pybullet ({name})", file=sys.stderr, flush=True
             )
-        physics = simulate_runs(robot.drives_on, runs, robot.config, jobs=args.jobs, progress=mode == "bar")
+        with CountProgress("iqlsim compare", f"driving ({name})", None, "paths", args.quiet) as driving:
+            physics = simulate_runs(robot.drives_on, runs, robot.config, jobs=args.jobs, progress=driving.set)
         for run, measured in zip(runs, physics, strict=True):
             run["physics"][name] = measured
         for path in paths:  # a path's metres scale with the grid (--cell-size), like the cells

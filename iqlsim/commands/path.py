@@ -7,15 +7,14 @@ import math
 from pathlib import Path
 
 from iqlsim.errors import UsageError
-from iqlsim.io import write_text_atomic
 from iqlsim.sim.errors import SimError
-from iqlsim.sim.path_file import FORMATS, export_path
-from iqlsim.sim.plan_file import MAX_PLAN_BYTES
 from iqlsim.worlds.inputs import InputError, load_json, read_bytes
 
 
 def _read_plan_document(path: Path) -> dict:
     """``plan.json`` as a dict with at least two ``waypoints_m`` points (else one line)."""
+    from iqlsim.sim.plan_file import MAX_PLAN_BYTES
+
     again = "give the plan.json that 'iqlsim plan' or 'iqlsim run' wrote"
     try:
         data = load_json(read_bytes(path, "plan", MAX_PLAN_BYTES, missing=again), str(path), "plan", again)
@@ -35,6 +34,9 @@ def _read_plan_document(path: Path) -> dict:
 
 
 def run_export(args: argparse.Namespace) -> int:
+    from iqlsim.io import write_text_atomic
+    from iqlsim.sim.path_file import export_path
+
     out = Path(args.out)
     if out.is_dir():
         raise UsageError(
@@ -46,6 +48,11 @@ def run_export(args: argparse.Namespace) -> int:
     frame = document.get("frame", {}).get("frame_id", "grid")
     print(f"wrote {out}: {len(document['waypoints_m'])} poses in frame '{frame}' ({args.format})")
     return 0
+
+
+FORMATS = ("nav_path", "csv")
+""":data:`sim.path_file.FORMATS`, named here so that building the parser loads no numpy
+(``tests/test_startup.py`` holds the two equal)."""
 
 
 def register(subparsers) -> None:

@@ -3,44 +3,35 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from iqlsim.commands.common import (
+    add_plan_options,
+    add_quiet_option,
+    add_robot_options,
+    add_world_scale_option,
+    planner_config_from_args,
+    robot_and_world,
+)
 from iqlsim.errors import NoPlan
-from iqlsim.io import check_out_dir, dumps_json, encode_png, write_files_atomic
-from iqlsim.options import add_options, from_args, seed
+from iqlsim.options import seed
+from iqlsim.planner.algorithms import ALL_ALGOS
 from iqlsim.planner.config import REFERENCES, PlannerConfig
-from iqlsim.planner.plan import ALL_ALGOS, PlanResult, plan
-from iqlsim.planner.protocols import protocol_config, protocol_label
-from iqlsim.planner.train import TrainProgress
-from iqlsim.progress import RunProgress, no_plan_hint, percent, warn_unconverged
 from iqlsim.sim.config import SimConfig
-from iqlsim.sim.fit import robot_world
-from iqlsim.worlds import World
-from iqlsim.worlds.render import render_world
 
-
-def add_plan_options(parser: argparse.ArgumentParser, exclude: tuple[str, ...] = ()) -> None:
-    """The planner's configuration options (every PlannerConfig field but ``exclude``)."""
-    add_options(parser, PlannerConfig, exclude=exclude)
-
-
-def planner_config_from_args(
-    args: argparse.Namespace, exclude: tuple[str, ...] = (), protocol: str | None = None
-) -> PlannerConfig:
-    """The configuration the options give: the protocol's preset (``--protocol``, or ``protocol``
-    when the command chooses it), then every option given explicitly on top."""
-    spec = protocol or getattr(args, "protocol", None) or PlannerConfig().protocol
-    base = protocol_config(spec)
-    config = from_args(PlannerConfig, args, base=base, exclude=(*exclude, "protocol")).validate()
-    return dataclasses.replace(config, protocol=protocol_label(spec, config))
+if TYPE_CHECKING:
+    from iqlsim.planner.plan import PlanResult
+    from iqlsim.planner.train import TrainProgress
+    from iqlsim.worlds import World
 
 
 def plan_image(world: World, result: PlanResult, planned_on: World | None = None):
     """The world as drawn, the path, and light where ``planned_on`` (the robot's configuration
     space) closes a free cell."""
+    from iqlsim.worlds.render import render_world
+
     inflated = None if planned_on is None else planned_on.obstacles & ~world.obstacles
     return render_world(world, path=list(result.waypoints) or None, inflated=inflated)
 
@@ -57,15 +48,6 @@ def robot_record(world: World, robot: SimConfig) -> dict[str, Any]:
     }
 
 
-def add_quiet_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--quiet",
-        action="store_true",
-        help="show no training progress on stderr (otherwise a bar on a terminal, a line every few seconds "
-        "elsewhere; the outputs are the same either way)",
-    )
-
-
 def plan_to_dir(
     world: World,
     algo: str,
@@ -79,6 +61,10 @@ def plan_to_dir(
     ``progress`` reports on the training (:func:`planner.plan.plan`). With ``robot`` the plan
     is made in that robot's configuration space (:func:`sim.fit.robot_world`, which refuses a
     world the robot cannot cross before anything is trained or written)."""
+    from iqlsim.io import check_out_dir, dumps_json, encode_png, write_files_atomic
+    from iqlsim.planner.plan import plan
+    from iqlsim.sim.fit import robot_world
+
     planned_on = world if robot is None else robot_world(world, robot)
     out_dir = check_out_dir(out_dir)
     result = plan(planned_on, algo, seed, config, progress=progress)
@@ -94,6 +80,8 @@ def plan_to_dir(
 
 
 def describe(record: dict[str, Any]) -> str:
+    from iqlsim.progress import percent, shortfall
+
     metrics = record["metrics"]
     head = (
         f"{record['algo']} on {record['world']} (seed {record['seed']}, {record['state']} states, "
@@ -138,7 +126,7 @@ def describe(record: dict[str, Any]) -> str:
         f"{metrics['turns_180']} x 180 degrees, min clearance {metrics['min_clearance_cells']:.2f} cells"
     )
     if regret and regret.get("regret") is not None:
-        verdict = "optimal" if regret["optimal"] else f"{100 * regret['relative_regret']:.1f}% below it"
+        verdict = "optimal" if regret["optimal"] else f"{shortfall(regret)} below it"
         reference = (
             "" if regret["markov"] else ", the (cell, heading) optimum: the reward is not Markov in the cell"
         )
@@ -160,12 +148,14 @@ def plan_with_progress(
     robot: SimConfig | None = None,
 ) -> dict[str, Any]:
     """:func:`plan_to_dir`, showing the training's progress on stderr unless ``quiet``."""
+    from iqlsim.progress import RunProgress
+
     with RunProgress(command, f"training {algo} on {world.name}", quiet=quiet) as progress:
         return plan_to_dir(world, algo, seed, config, out_dir, progress=progress, robot=robot)
 
 
 def run(args: argparse.Namespace) -> int:
-    from iqlsim.commands.simulate import robot_and_world
+    from iqlsim.progress import warn_unconverged
 
     robot, world = robot_and_world(args, robot_optional=True)
     config = planner_config_from_args(args)
@@ -181,6 +171,8 @@ def run(args: argparse.Namespace) -> int:
 
 def check_plan_found(record: dict[str, Any]) -> None:
     """Raise :class:`NoPlan` (exit 4) when a learner's greedy path does not reach the goal."""
+    from iqlsim.progress import no_plan_hint
+
     if not record["waypoints"]:
         raise NoPlan(no_plan_hint(record))
 
@@ -191,8 +183,6 @@ def register(subparsers) -> None:
     parser.add_argument("--algo", required=True, choices=ALL_ALGOS, help="the planner")
     parser.add_argument("--seed", type=seed, default=0, help="the run's random seed, >= 0 (default: 0)")
     parser.add_argument("--out", required=True, help="output directory for plan.json and plan.png")
-    from iqlsim.commands.simulate import add_robot_options, add_world_scale_option
-
     add_world_scale_option(parser)
     add_robot_options(parser)
     add_quiet_option(parser)

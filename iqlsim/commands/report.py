@@ -11,23 +11,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from pathlib import Path
 
-from iqlsim.claims import TABLE_ORDER
+from iqlsim.commands.common import runs_counted
 from iqlsim.errors import UsageError
-from iqlsim.io import check_out_dir, encode_figure
-from iqlsim.physics import (
-    driven_paths_figure,
-    driven_paths_title,
-    for_robot,
-    physics_sections,
-    picture_tag,
-    robots_of,
-    snapshot_alt,
-)
 from iqlsim.planner.algorithms import LEARNERS
 from iqlsim.planner.config import REFERENCES
-from iqlsim.records import protocol_of
 from iqlsim.worlds.inputs import InputError, load_json, read_bytes
 
 MAX_RESULTS_BYTES = 1 << 30
@@ -125,12 +115,19 @@ def _drive_world(run: dict, robot: dict):
     return world
 
 
-def _pictures(runs, worlds, states, algos, protocols, robots, out: Path):
+def _pictures(runs, worlds, states, algos, protocols, robots, out: Path, source: Path | None = None):
     """The report's snapshots section, as ``compare --simulate`` writes it, and the driven-path
-    figures drawn again from the driven paths the runs saved ({file name: (PNG, SVG)}). The
-    snapshots need the simulator: they are linked where they are already in ``out``."""
+    figures drawn again from the driven paths the runs saved ({file name: (PNG, SVG), or a
+    snapshot's bytes}). The snapshots need the simulator: they are linked where they are already
+    in ``out``, and copied from ``source`` (the results' own folder) into a new ``out``; the
+    third value counts those found in neither."""
+    from iqlsim.io import encode_figure
+    from iqlsim.physics import driven_paths_figure, driven_paths_title, for_robot, picture_tag, snapshot_alt
+    from iqlsim.records import protocol_of
+
     lines = ["## Snapshots", ""]
-    pictures: dict[str, tuple[bytes, bytes]] = {}
+    pictures: dict[str, tuple[bytes, bytes] | bytes] = {}
+    missing = 0
     several = len(protocols) > 1
     for robot in robots:
         name = robot["name"]
@@ -155,13 +152,45 @@ def _pictures(runs, worlds, states, algos, protocols, robots, out: Path):
                         lines += [f"![{title}]({picture})", ""]
                     for algo in [*algos, *REFERENCES]:
                         snapshot = f"snapshot_{tag}{world}_{state}_{algo}.png"
-                        if (out / snapshot).is_file():
-                            lines += [f"![{snapshot_alt(algo, name, world, state)}]({snapshot})", ""]
-    return ("\n".join(lines) if len(lines) > 2 else ""), pictures
+                        found = _snapshot(snapshot, out, source)
+                        if found is None:
+                            missing += any(r["algo"] == algo for r in group)
+                            continue
+                        if found:
+                            pictures[snapshot] = found
+                        lines += [f"![{snapshot_alt(algo, name, world, state)}]({snapshot})", ""]
+    return ("\n".join(lines) if len(lines) > 2 else ""), pictures, missing
+
+
+MAX_SNAPSHOT_BYTES = 16 * 1024 * 1024
+"""Largest snapshot copied from the results' folder (a 1,024 px snapshot is about 1 MB)."""
+
+
+def _snapshot(name: str, out: Path, source: Path | None) -> bytes | None:
+    """``b""`` where ``out`` already holds the snapshot, its bytes where the results' folder does
+    (a PNG, a regular file, not too large), else None."""
+    import stat
+
+    if (out / name).is_file():
+        return b""
+    if source is None:
+        return None
+    try:
+        info = (source / name).lstat()
+    except OSError:
+        return None
+    if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_SNAPSHOT_BYTES:
+        return None
+    data = (source / name).read_bytes()
+    return data if data.startswith(b"\x89PNG\r\n\x1a\n") else None
 
 
 def run(args: argparse.Namespace) -> int:
+    from iqlsim.claims import TABLE_ORDER
     from iqlsim.commands.compare import write_report_files
+    from iqlsim.io import check_out_dir
+    from iqlsim.physics import physics_sections, robots_of
+    from iqlsim.records import protocol_of
 
     path = Path(args.results)
     runs, command, descriptions, extras = _load_runs(path)
@@ -182,9 +211,17 @@ def run(args: argparse.Namespace) -> int:
     pictures: dict[str, tuple[bytes, bytes]] = {}
     if any(r.get("physics") for r in runs):
         sections += physics_sections(runs, protocols, robots, extras.get("paths"))
-        section, pictures = _pictures(runs, worlds, states, algos, protocols, robots, out)
+        section, pictures, missing = _pictures(
+            runs, worlds, states, algos, protocols, robots, out, path.resolve().parent
+        )
         if section:
             sections.append(section)
+        if missing:
+            print(
+                f"iqlsim report: {missing} snapshot(s) are neither in {out} nor beside {path}: the report "
+                "links none of them (snapshots need the simulator: 'iqlsim compare --simulate' draws them)",
+                file=sys.stderr,
+            )
     write_report_files(
         out,
         runs,
@@ -198,7 +235,7 @@ def run(args: argparse.Namespace) -> int:
         extras.get("robots", ()),
         extras.get("paths", ()),
     )
-    print(f"wrote {out / 'report.md'}, results.json, results.csv and figures from {len(runs)} saved runs")
+    print(f"wrote {out / 'report.md'}, results.json, results.csv and figures ({runs_counted(runs)})")
     return 0
 
 

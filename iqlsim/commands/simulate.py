@@ -8,29 +8,26 @@ first one is written, so an error leaves no half-written output behind.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from iqlsim.errors import UsageError
-from iqlsim.io import (
-    check_out_dir,
-    dumps_json,
-    encode_figure,
-    encode_png,
-    figure_files,
-    write_files_atomic,
+from iqlsim.commands.common import (
+    add_plan_options,
+    add_quiet_option,
+    add_world_scale_option,
+    planner_config_from_args,
+    robot_and_world,
 )
-from iqlsim.options import InRange, add_options, from_args, seed
+from iqlsim.errors import UsageError
+from iqlsim.options import add_options, seed
 from iqlsim.sim.config import SimConfig
-from iqlsim.sim.fit import FIT, check_plan_fits, is_metric, scaled
-from iqlsim.sim.path_file import DrivenPath, read_path
-from iqlsim.sim.plan_file import Plan, read_plan
-from iqlsim.sim.robots import DEFAULT_ROBOT, resolve_robot, robot_names
-from iqlsim.worlds import World, bundled_world_names, resolve_world
-from iqlsim.worlds.frames import world_frame
-from iqlsim.worlds.inputs import shown
-from iqlsim.worlds.world import portable_source
+from iqlsim.sim.robots import resolve_robot
+
+if TYPE_CHECKING:
+    from iqlsim.sim.path_file import DrivenPath
+    from iqlsim.sim.plan_file import Plan
+    from iqlsim.worlds import World
 
 OUTPUT_FILES = (
     "sim.json",
@@ -92,6 +89,7 @@ def register(subparsers) -> None:
         "--out", required=True, type=Path, help="folder for sim.json, trace.csv and the pictures"
     )
     simulate.add_argument("--video", action="store_true", help=f"also write {VIDEO_FILE} (top view, slower)")
+    add_quiet_option(simulate)
     _add_allow_failure(simulate)
     add_world_scale_option(simulate)
     add_options(simulate, SimConfig)
@@ -117,8 +115,6 @@ def register(subparsers) -> None:
         "--out", required=True, type=Path, help="folder for plan.json, sim.json and the pictures"
     )
     run.add_argument("--video", action="store_true", help=f"also write {VIDEO_FILE} (top view, slower)")
-    from iqlsim.commands.plan import add_plan_options, add_quiet_option
-
     add_quiet_option(run)
     _add_allow_failure(run)
     add_world_scale_option(run)
@@ -127,96 +123,38 @@ def register(subparsers) -> None:
     run.set_defaults(func=run_plan_and_simulate)
 
 
-def sim_config_from_args(args: argparse.Namespace, world: World | None = None) -> SimConfig:
-    """The SimConfig the options ask for: the robot (``--robot``, else the one ``world`` was
-    imported for, else the default; sim/robots.py), with every option given on the command
-    line over it; checked."""
-    robot = resolve_robot(getattr(args, "robot", None) or world_robot(world) or DEFAULT_ROBOT)
-    config = from_args(SimConfig, args, base=robot.config(), exclude=("robot",))
-    return config.validate()
-
-
-def world_robot(world: World | None) -> str | None:
-    """The robot ``world import --robot`` made ``world`` for (its ``metadata.imported_for``)."""
-    name = (world.metadata or {}).get("imported_for") if world is not None else None
-    return name if isinstance(name, str) else None
-
-
-def _cell_size(text: str) -> float | str:
-    if text == FIT:
-        return FIT
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected metres (a number > 0) or '{FIT}', got {shown(text)}"
-        ) from None
-    from iqlsim.worlds.world import CELL_SIZE_RANGE_M
-
-    low, high = CELL_SIZE_RANGE_M  # what a world file may say (a millimetre to a kilometre)
-    if not (math.isfinite(value) and low <= value <= high):
-        raise argparse.ArgumentTypeError(
-            f"a cell size must be {low:g} to {high:g} m (or '{FIT}'), got {shown(text)}"
-        )
-    return value
-
-
-def add_world_scale_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--cell-size",
-        type=_cell_size,
-        metavar="M|fit",
-        help="metres a cell of a native world, over its file's cell_size; 'fit': enlarged just enough for the "
-        "robot to use every free cell (an imported ROS map or image keeps its cells: import it again "
-        "with --robot)",
-    )
-
-
-def add_robot_options(parser: argparse.ArgumentParser) -> None:
-    """``--robot`` and ``--clearance-margin-m`` alone, for commands that plan but do not drive."""
-    group = parser.add_argument_group(
-        "robot", "the robot the plan is for: plans keep its size from obstacles"
-    )
-    group.add_argument(
-        "--robot",
-        metavar="NAME|FILE",
-        help=f"a bundled robot ({', '.join(robot_names())}) or a robot file: the plan keeps its size from "
-        "obstacles (default: the robot the world was imported for, else none: the grid as drawn)",
-    )
-    group.add_argument(
-        "--clearance-margin-m",
-        type=float,
-        action=InRange,
-        bound=SimConfig.field_range("clearance_margin_m"),  # the range SimConfig declares
-        metavar="X",
-        help="room left for tracking error beyond the robot's footprint (m; default: the robot's)",
-    )
-
-
-def robot_and_world(args: argparse.Namespace, robot_optional: bool = False) -> tuple[SimConfig | None, World]:
-    """The robot the options ask for, and ``--world`` at the ``--cell-size`` asked for.
-
-    With ``robot_optional`` (``plan``), no robot unless one is asked for (``--robot``,
-    ``--clearance-margin-m``) or the world was imported for one: the grid as drawn.
-    """
-    world = resolve_world(args.world)
-    asked = getattr(args, "robot", None) or getattr(args, "clearance_margin_m", None) is not None
-    if robot_optional and not asked and world_robot(world) is None:
-        if getattr(args, "cell_size", None) == FIT:
-            raise UsageError("--cell-size fit scales the world for a robot: add --robot NAME")
-        return None, scaled(world, getattr(args, "cell_size", None), SimConfig())
-    config = sim_config_from_args(args, world)
-    return config, scaled(world, getattr(args, "cell_size", None), config)
-
-
 def simulate_to_dir(
-    world: World, plan: Plan | DrivenPath, config: SimConfig, out_dir: Path, video: bool = False
+    world: World,
+    plan: Plan | DrivenPath,
+    config: SimConfig,
+    out_dir: Path,
+    video: bool = False,
+    command: str = "iqlsim simulate",
+    quiet: bool = False,
 ) -> dict:
-    """Run the physics on a checked plan and write every output to ``out_dir``; returns sim.json's dict."""
+    """Run the physics on a checked plan and write every output to ``out_dir``; returns sim.json's
+    dict. Progress (the simulated seconds driven, the video's frames) goes to stderr unless
+    ``quiet``: a bar on a terminal, a line every few seconds otherwise."""
+    from iqlsim.io import (
+        check_outputs,
+        dumps_json,
+        encode_figure,
+        encode_png,
+        figure_files,
+        write_files_atomic,
+    )
+    from iqlsim.progress import CountProgress
+    from iqlsim.sim.path_file import DrivenPath
     from iqlsim.sim.render import clearance_figure, encode_video, snapshots, torque_figure
     from iqlsim.sim.runner import simulate
+    from iqlsim.worlds.frames import world_frame
+    from iqlsim.worlds.world import portable_source
 
-    run = simulate(world, plan.waypoints_m, config)
+    check_outputs(
+        out_dir, (*OUTPUT_FILES, *((VIDEO_FILE,) if video else ()))
+    )  # before the work, not after it
+    with CountProgress(command, "driving in pybullet", None, "s simulated", quiet) as driving:
+        run = simulate(world, plan.waypoints_m, config, on_time=lambda seconds: driving.set(int(seconds)))
     frame = world_frame(world)  # what the outputs' coordinates are measured in
     document = {
         **run.result.to_dict(),
@@ -226,9 +164,8 @@ def simulate_to_dir(
         "frame": frame.to_dict(),
     }
     # Everything is made in memory first: a failure while rendering writes nothing.
-    images = snapshots(
-        world, config, plan.waypoints_m, run.trace, snapshot_caption(world, plan, config, document)
-    )
+    caption = snapshot_caption(world, plan, config, document)
+    images = snapshots(world, config, plan.waypoints_m, run.trace, caption)
     encoded = {
         "sim.json": dumps_json(document).encode("utf-8"),
         "trace.csv": run.trace.to_csv(frame).encode("utf-8"),
@@ -236,11 +173,12 @@ def simulate_to_dir(
         "snapshot_perspective.png": encode_png(images["perspective"]),
     }
     figures = {
-        "torque.png": torque_figure(run.trace, config),
-        "clearance.png": clearance_figure(run.trace, config),
+        "torque.png": torque_figure(run.trace, config, caption[:2]),  # the world, the planner, the robot
+        "clearance.png": clearance_figure(run.trace, config, caption[:2]),
     }
     if video:
-        encoded[VIDEO_FILE] = encode_video(world, config, plan.waypoints_m, run.trace)
+        with CountProgress(command, f"drawing {VIDEO_FILE}", None, "frames", quiet) as frames:
+            encoded[VIDEO_FILE] = encode_video(world, config, plan.waypoints_m, run.trace, frames.set)
     for name, figure in figures.items():
         encoded.update(figure_files(name, encode_figure(figure)))
     # One set: a late failure (a full disk) never leaves a new sim.json beside an old trace.csv.
@@ -254,6 +192,7 @@ def snapshot_caption(world: World, plan: Plan | DrivenPath, config: SimConfig, d
     and how the run ended."""
     from iqlsim.planner.algorithms import algo_label
     from iqlsim.planner.config import REFERENCES
+    from iqlsim.sim.path_file import DrivenPath
     from iqlsim.sim.render import outcome_text
     from iqlsim.sim.robots import RobotError
 
@@ -317,6 +256,9 @@ def _world_from_plan(args: argparse.Namespace, record: dict) -> None:
     """``--world`` (and ``--cell-size``) from what plan.json records, when not given."""
     if args.path is not None:
         raise UsageError("--path is a path in some world's frame: give --world (the world it was planned on)")
+    from iqlsim.sim.fit import is_metric
+    from iqlsim.worlds import bundled_world_names, resolve_world
+
     world_file, cell_size = record.get("world_file"), record.get("cell_size_m")
     if not isinstance(world_file, str) or not world_file:
         raise UsageError(f"--plan {args.plan}: the plan does not record its world file: give --world")
@@ -353,6 +295,10 @@ def run_simulate(args: argparse.Namespace) -> int:
         _robot_from_plan(args, record)
     if args.world is None:
         _world_from_plan(args, record)
+    from iqlsim.io import check_out_dir
+    from iqlsim.sim.fit import check_plan_fits
+    from iqlsim.sim.path_file import read_path
+    from iqlsim.sim.plan_file import read_plan
     from iqlsim.sim.runner import check_path_length, check_waypoint_count
 
     config, world = robot_and_world(args)
@@ -365,14 +311,16 @@ def run_simulate(args: argparse.Namespace) -> int:
         check_waypoint_count(world, len(plan.waypoints), str(args.plan), plan.state)
         check_plan_fits(world, config, plan.waypoints, str(args.plan))
     check_out_dir(args.out)
-    document = simulate_to_dir(world, plan, config, args.out, video=args.video)
+    document = simulate_to_dir(world, plan, config, args.out, video=args.video, quiet=args.quiet)
     print(_summary(document, args.out))
     return _exit_code(document, args)
 
 
 def run_plan_and_simulate(args: argparse.Namespace) -> int:
-    from iqlsim.commands.plan import check_plan_found, describe, plan_with_progress, planner_config_from_args
+    from iqlsim.commands.plan import check_plan_found, describe, plan_with_progress
+    from iqlsim.io import check_out_dir
     from iqlsim.progress import warn_unconverged
+    from iqlsim.sim.plan_file import read_plan
 
     # Every option is checked before planning starts, so a bad one costs no training time.
     config, world = robot_and_world(args)
@@ -385,7 +333,7 @@ def run_plan_and_simulate(args: argparse.Namespace) -> int:
     print(describe(record))
     check_plan_found(record)  # nothing to drive: exit 4, plan.json written and marked
     plan = read_plan(args.out / "plan.json", world)
-    document = simulate_to_dir(world, plan, config, args.out, video=args.video)
+    document = simulate_to_dir(world, plan, config, args.out, args.video, "iqlsim run", args.quiet)
     print(_summary(document, args.out))
     warn_unconverged("iqlsim run", record)
     return _exit_code(document, args)

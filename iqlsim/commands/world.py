@@ -8,27 +8,23 @@ every :class:`WorldError` into ``FILE:LINE:COL: what (fix)`` lines with exit cod
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from iqlsim.bounds import Bound
 from iqlsim.errors import UsageError
 from iqlsim.io import write_files_atomic, write_png_atomic, write_text_atomic
 from iqlsim.options import InRange
-from iqlsim.worlds.check import check_world
-from iqlsim.worlds.cspace import RobotSize, passing_cell_size_m
-from iqlsim.worlds.world import (
-    MAX_SIDE_CELLS,
-    World,
-    WorldError,
-    load_world_checked,
-    parse_world,
-    resolve_world,
-    safe_name,
-)
+from iqlsim.worlds.limits import MAX_SIDE_CELLS
+
+if TYPE_CHECKING:  # the formats and numpy load when an action runs, not to build the parser
+    import numpy as np
+
+    from iqlsim.worlds.cspace import RobotSize
+    from iqlsim.worlds.world import World, WorldError
 
 IMPORT_FORMATS = ("ros", "movingai", "png")
 EXPORT_FORMATS = ("ros", "movingai", "png")
@@ -103,7 +99,7 @@ def _point(text: str) -> tuple[float, float]:
         x, y = float(parts[0]), float(parts[1])
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected X,Y such as 3,4, got {text!r}") from None
-    if not (np.isfinite(x) and np.isfinite(y)):
+    if not (math.isfinite(x) and math.isfinite(y)):
         raise argparse.ArgumentTypeError(f"expected finite X,Y, got {text!r}")
     return x, y
 
@@ -133,6 +129,8 @@ def _write_files(out_dir: Path, files: dict[str, bytes]) -> list[Path]:
 
 def _write_world(out: str, world: World) -> World:
     """Write ``world`` as a world file, read back through the loader so it surely validates."""
+    from iqlsim.worlds.world import parse_world
+
     text = world.to_yaml()
     checked = parse_world(text, out)
     write_text_atomic(out, text)
@@ -149,6 +147,7 @@ def _summary(out: str, world: World) -> str:
 def run_validate(args: argparse.Namespace) -> int:
     """Every file gets 'ok' (plus warnings) or every one of its problems; exit 2 if any is bad."""
     from iqlsim.worlds import bundled_world_names, bundled_world_path
+    from iqlsim.worlds.world import WorldError, load_world_checked
 
     status = 0
     for path in args.files:
@@ -185,8 +184,10 @@ def _field(world: World) -> np.ndarray:
 
 
 def run_render(args: argparse.Namespace) -> int:
-    world = resolve_world(args.file)
     from iqlsim.worlds.render import fit_cell_px, render_world
+    from iqlsim.worlds.world import resolve_world
+
+    world = resolve_world(args.file)
 
     cell_px = args.cell_px or fit_cell_px(world, RENDER_MAX_PX)
     if cell_px * max(world.width, world.height) > RENDER_LIMIT_PX:
@@ -206,7 +207,10 @@ def run_render(args: argparse.Namespace) -> int:
 
 
 def run_new(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from iqlsim.worlds.generate import empty_world, random_world
+    from iqlsim.worlds.world import safe_name
 
     width, height = args.size
     name = args.name or safe_name(Path(args.out).stem)
@@ -229,6 +233,11 @@ def _import_format(args: argparse.Namespace) -> str:
     if args.format:
         return args.format
     suffix = Path(args.src).suffix.lower()
+    if suffix == ".scen":
+        raise UsageError(
+            f"{args.src} is a MovingAI scenario file, not a map: give the .map it poses problems on and this "
+            f"file as --scen (iqlsim world import MAP.map --scen {args.src} --out WORLD.yaml)"
+        )
     if suffix in (".yaml", ".yml"):
         return "ros"
     if suffix == ".map":
@@ -240,12 +249,17 @@ def _robot_size(spec: str | None) -> RobotSize:
     """The robot an import picks its cells and endpoints for (``--robot``, else the default
     robot that ``plan`` and ``run`` use)."""
     from iqlsim.sim.robots import DEFAULT_ROBOT, resolve_robot
+    from iqlsim.worlds.cspace import RobotSize
 
     config = resolve_robot(spec or DEFAULT_ROBOT).config()
     return RobotSize(config.robot, config.footprint_radius_m, config.clearance_needed_m)
 
 
 def run_import(args: argparse.Namespace) -> int:
+    from iqlsim.worlds.check import check_world
+    from iqlsim.worlds.cspace import passing_cell_size_m
+    from iqlsim.worlds.world import WorldError
+
     fmt = _import_format(args)
     if args.scen is None and args.index is not None:
         raise UsageError("--index picks a problem of a .scen file (add --scen FILE)")
@@ -319,6 +333,8 @@ def run_import(args: argparse.Namespace) -> int:
 
 
 def run_export(args: argparse.Namespace) -> int:
+    from iqlsim.worlds.world import resolve_world
+
     world = resolve_world(args.file)
     # The world's name becomes a file name: keep it to characters every file system accepts.
     stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", world.name).strip(".") or "world"
@@ -345,7 +361,10 @@ def run_scenarios(args: argparse.Namespace) -> int:
             f"{args.map}: scenarios are posed on a MovingAI .map file (give a .map; "
             "'iqlsim world export FILE --format movingai --out DIR' makes one from a world)"
         )
+    import numpy as np
+
     from iqlsim.worlds.movingai import make_scenarios, scenario_bucket, scenario_text
+    from iqlsim.worlds.world import WorldError
 
     try:
         scenarios = make_scenarios(args.map, args.count, np.random.default_rng(args.seed))

@@ -21,7 +21,7 @@ from iqlsim.planner.algorithms import algo_label
 from iqlsim.planner.config import REFERENCES
 from iqlsim.records import counted, protocol_of, values
 from iqlsim.report import csv_rows
-from iqlsim.stats import mean_sd
+from iqlsim.stats import mean_sd_text
 
 VERDICT_ORDER = ("held", "opposite", "negligible", "not shown", "untestable")
 
@@ -34,10 +34,7 @@ def _order(algos: Sequence[str]) -> list[str]:
 
 
 def _mean(values: list[float], digits: int = 2) -> str:
-    if not values:
-        return "–"
-    mean, sd = mean_sd(values)
-    return f"{mean:.{digits}f} ± {sd:.{digits}f}" if len(values) > 1 else f"{mean:.{digits}f}"
+    return mean_sd_text(values, digits, empty="–")
 
 
 def _share(part: int, whole: int) -> str:
