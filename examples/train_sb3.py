@@ -34,7 +34,7 @@ from iqlsim.planner.metrics import path_metrics
 from iqlsim.planner.model import build_model
 from iqlsim.planner.reference import reference_path
 from iqlsim.sim.diffdrive_env import PDPolicy
-from iqlsim.worlds import resolve_world
+from iqlsim.worlds import reachable, resolve_world
 
 
 def _opt(default, help_text: str):
@@ -65,27 +65,15 @@ class Config:
 
 
 def free_starts(world) -> list[tuple[int, int]]:
-    """Every free cell but the goal."""
+    """Every free cell connected to the goal but the goal: where Grid-v0's ``random_start``
+    draws from, in the same order."""
+    connected = reachable(world.obstacles, world.goal)
     return [
         (x, y)
         for y in range(world.height)
         for x in range(world.width)
-        if not world.obstacles[y, x] and (x, y) != world.goal
+        if connected[y, x] and (x, y) != world.goal
     ]
-
-
-class ExploringStarts(gymnasium.Wrapper):
-    """Every training episode starts on a free cell drawn by ``rng``: DQN then sees the whole map
-    early rather than only what a random walk from the start reaches (Grid-v0's ``start`` option)."""
-
-    def __init__(self, env: gymnasium.Env, rng: np.random.Generator):
-        super().__init__(env)
-        self.rng = rng
-        self.starts = free_starts(env.unwrapped.world)
-
-    def reset(self, *, seed=None, options=None):
-        start = self.starts[int(self.rng.integers(len(self.starts)))]
-        return self.env.reset(seed=seed, options={"start": start})
 
 
 def greedy_path(env: gymnasium.Env, action_of_obs: np.ndarray, start, max_moves: int):
@@ -104,13 +92,15 @@ def greedy_path(env: gymnasium.Env, action_of_obs: np.ndarray, start, max_moves:
 def run_dqn(config: Config) -> dict:
     world = resolve_world(config.dqn_world)
     planner_config = PlannerConfig(max_steps=config.dqn_max_moves)
-    rng = np.random.default_rng(config.seed)
     # "classic": steps, collisions and the goal, so the best policy drives the shortest path.
-    env = gymnasium.make("iqlsim/Grid-v0", world=world, config=planner_config, reward="classic")
-    # DQN's Huber loss clips errors beyond 1: rewards of order 1 keep the gradients whole.
-    train_env = gymnasium.wrappers.TransformReward(
-        ExploringStarts(env, rng), lambda reward: reward / config.dqn_reward_scale
+    # Exploring starts: every training episode starts on a free cell drawn by the env's np_random
+    # (seeded by DQN's seed), so DQN sees the whole map early rather than only what a random walk
+    # from the world's start reaches.
+    env = gymnasium.make(
+        "iqlsim/Grid-v0", world=world, config=planner_config, reward="classic", random_start=True
     )
+    # DQN's Huber loss clips errors beyond 1: rewards of order 1 keep the gradients whole.
+    train_env = gymnasium.wrappers.TransformReward(env, lambda reward: reward / config.dqn_reward_scale)
     model = DQN(
         "MlpPolicy",
         train_env,

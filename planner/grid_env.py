@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.model import N_HEADINGS, NO_HEADING, build_model
 from iqlsim.worlds import ACTION_NAMES, World, resolve_world
+from iqlsim.worlds.lattice import free_regions
 from iqlsim.worlds.render import render_world
 
 HUMAN_RENDER_REFUSAL = (
@@ -44,10 +47,18 @@ class GridEnv(gym.Env):
     :class:`planner.config.PlannerConfig`.
 
     ## Starting State
-    The world's start cell, with no previous move. ``reset(options=...)`` takes ``start`` and
-    ``goal`` (``(x, y)`` free cells; a new goal rebuilds the reward tables) and ``world`` (a
-    :class:`worlds.World`, a file or a bundled name), and refuses any other key. A ``start``
-    is for that episode; a new ``goal`` or ``world`` stays until another is given.
+    The world's start cell, with no previous move. With ``random_start=True`` each reset draws
+    the start uniformly from the free cells connected to the goal (but the goal); with
+    ``random_goal=True`` it draws the goal uniformly from the free cells connected to the start
+    (but a fixed start), then the start if that is random too. The draws come from the env's
+    ``np_random``, so ``reset(seed=s)`` repeats them exactly; a reset without a seed goes on
+    with the same generator. The observation does not hold the goal (``info["goal"]`` does):
+    with random goals, give a policy the goal yourself (an observation wrapper).
+
+    ``reset(options=...)`` takes ``start`` and ``goal`` (``(x, y)`` free cells; a new goal
+    rebuilds the reward tables) and ``world`` (a :class:`worlds.World`, a file or a bundled
+    name), and refuses any other key. A ``start`` is for that episode; a new ``goal`` or
+    ``world`` stays until another is given. A cell given as an option is used instead of a draw.
 
     ## Episode End
     Terminated on reaching the goal. Truncated after as many moves as the learners' episodes
@@ -56,9 +67,11 @@ class GridEnv(gym.Env):
 
     ## Arguments
     ``world`` (a :class:`worlds.World`, a world file path or a bundled name; default
-    ``two_walls``), ``config``, ``reward``, ``render_mode`` (``"rgb_array"``, the map with the
-    cells visited so far, or ``"ansi"``, the map as text with the robot as ``R``). There is no
-    ``"human"`` mode: it is refused with a message naming what to use instead.
+    ``two_walls``; ``gymnasium.make("iqlsim/Grid-u_trap-v0")`` is the env on ``u_trap``),
+    ``config``, ``reward``, ``random_start`` and ``random_goal`` (Starting State), ``render_mode``
+    (``"rgb_array"``, the map with the cells visited so far, or ``"ansi"``, the map as text with
+    the robot as ``R``). There is no ``"human"`` mode: it is refused with a message naming what
+    to use instead.
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
@@ -69,6 +82,8 @@ class GridEnv(gym.Env):
         config: PlannerConfig | None = None,
         reward: str = "iql",
         render_mode: str | None = None,
+        random_start: bool = False,
+        random_goal: bool = False,
     ):
         if render_mode == "human":
             raise ValueError(HUMAN_RENDER_REFUSAL)
@@ -76,65 +91,85 @@ class GridEnv(gym.Env):
             raise ValueError(f"render_mode {render_mode!r}: choose one of {self.metadata['render_modes']}")
         if reward not in ("iql", "classic"):
             raise ValueError(f"reward {reward!r}: choose 'iql' or 'classic'")
-        self.world = resolve_world(world) if isinstance(world, str) else world
         self.config = (config or PlannerConfig()).validate()
-        self.model = build_model(self.world, self.config)
         self._reward_kind = reward
-        self._reward = self.model.reward(reward)
-        self._obs_of_full = self.model.obs_of_full(self.config.state)
-        self.observation_space = spaces.Discrete(self.model.n_obs(self.config.state))
+        self.random_start = bool(random_start)
+        self.random_goal = bool(random_goal)
         self.action_space = spaces.Discrete(len(ACTION_NAMES))
         self.render_mode = render_mode
-        self.max_steps = self.model.config.max_steps
+        self._set_world(resolve_world(world) if isinstance(world, str) else world)
         self._full = self.model.start_full
         self._moves = 0
         self._trail: list[tuple[int, int]] = []
 
+    def _set_world(self, world: World) -> None:
+        """The world (and goal) that stays until an option changes it: ``self.world`` is the
+        episode's, which differs from it only in a drawn goal."""
+        self._world = world
+        self._regions: np.ndarray | None = None  # free regions' labels [y, x], drawn from lazily
+        self._use(world)
+
+    def _use(self, world: World) -> None:
+        self.world = world
+        self.model = build_model(world, self.config)
+        self._reward = self.model.reward(self._reward_kind)
+        self._obs_of_full = self.model.obs_of_full(self.config.state)
+        self.observation_space = spaces.Discrete(self.model.n_obs(self.config.state))
+        self.max_steps = self.model.config.max_steps
+
     def _info(self) -> dict[str, Any]:
         cell, heading = divmod(self._full, N_HEADINGS)
-        return {"cell": self.model.cell_xy(cell), "heading": heading}
+        return {"cell": self.model.cell_xy(cell), "heading": heading, "goal": self.world.goal}
 
     RESET_OPTIONS = ("start", "goal", "world")
 
-    def _apply_options(self, options: dict[str, Any]) -> None:
+    def _free_cell(self, world: World, key: str, value) -> tuple[int, int]:
+        x, y = (int(v) for v in value)
+        if not (0 <= x < world.width and 0 <= y < world.height) or world.obstacles[y, x]:
+            raise ValueError(f"reset option {key}={value!r} is not a free cell of {world.name}")
+        return x, y
+
+    def _draw(self, near: tuple[int, int], but: tuple[int, int] | None, what: str) -> tuple[int, int]:
+        """A cell drawn uniformly by ``np_random`` from the free region of ``near`` (the cells
+        it connects to), ``but`` excluded; in y-major order, so a seed gives the same cell on
+        every machine."""
+        if self._regions is None:
+            _, self._regions = free_regions(self._world.obstacles)
+        ys, xs = np.nonzero(self._regions == self._regions[near[1], near[0]])
+        if but is not None:
+            keep = (xs != but[0]) | (ys != but[1])
+            xs, ys = xs[keep], ys[keep]
+        if len(xs) == 0:
+            raise ValueError(
+                f"no free cell connected to {near} on {self._world.name} to draw the {what} from"
+            )
+        index = int(self.np_random.integers(len(xs)))
+        return int(xs[index]), int(ys[index])
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = options or {}
         unknown = sorted(set(options) - set(self.RESET_OPTIONS))
         if unknown:
             raise ValueError(
                 f"reset options {', '.join(map(repr, unknown))} are not known: give any of {', '.join(self.RESET_OPTIONS)}"
             )
-        world = self.world
+        # Every option is checked before any changes the env.
+        world = self._world
         if "world" in options:
             world = resolve_world(options["world"]) if isinstance(options["world"], str) else options["world"]
-        cells = {}
-        for key in ("start", "goal"):
-            if key in options:
-                x, y = (int(v) for v in options[key])
-                if not (0 <= x < world.width and 0 <= y < world.height) or world.obstacles[y, x]:
-                    raise ValueError(
-                        f"reset option {key}={options[key]!r} is not a free cell of {world.name}"
-                    )
-                cells[key] = (x, y)
+        start = self._free_cell(world, "start", options["start"]) if "start" in options else None
+        goal = self._free_cell(world, "goal", options["goal"]) if "goal" in options else world.goal
         if "world" in options or "goal" in options:
-            import dataclasses
-
-            self.world = dataclasses.replace(world, **cells)
-            self.model = build_model(self.world, self.config)
-            self._reward = self.model.reward(self._reward_kind)
-            self._obs_of_full = self.model.obs_of_full(self.config.state)
-            self.observation_space = spaces.Discrete(self.model.n_obs(self.config.state))
-            self.max_steps = self.model.config.max_steps
-        self._start_full = (
-            self.model.start_full
-            if "start" not in cells
-            else self.model.cell_index(*cells["start"]) * N_HEADINGS + NO_HEADING
-        )
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        self._start_full = self.model.start_full
-        if options:
-            self._apply_options(options)
-        self._full = self._start_full
+            self._set_world(dataclasses.replace(world, goal=goal))
+        if self.random_goal and "goal" not in options:
+            fixed_start = start if start is not None else (None if self.random_start else world.start)
+            goal = self._draw(world.start if fixed_start is None else fixed_start, fixed_start, "goal")
+        if start is None:
+            start = self._draw(goal, goal, "start") if self.random_start else world.start
+        if goal != self.world.goal:
+            self._use(dataclasses.replace(world, goal=goal))  # the drawn goal's reward tables
+        self._full = self.model.cell_index(*start) * N_HEADINGS + NO_HEADING
         self._moves = 0
         self._trail = [self._info()["cell"]]
         return int(self._obs_of_full[self._full]), self._info()

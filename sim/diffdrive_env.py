@@ -164,6 +164,16 @@ class DiffDriveEnv(gymnasium.Env):
     ## Rendering
     ``render_mode="rgb_array"``: a top-down image of the scene, the plan and the path driven so
     far. There is no ``"human"`` mode: it is refused with a message naming what to use instead.
+
+    ## Closing
+    ``close`` disconnects the env's pybullet client (a second ``close`` does nothing). A
+    ``reset`` or ``step`` after it raises ``gymnasium.error.ClosedEnvironmentError`` (gymnasium's
+    own error for a closed env) saying so, rather than pybullet's "Not connected to physics
+    server"; ``render`` still draws the last state, from a client of its own.
+
+    ## Residual policies
+    :class:`PDResidual` wraps the env so that a policy's action is a correction added to the
+    PD follower's: a policy that outputs zeros drives the PD follower's run exactly.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -251,7 +261,15 @@ class DiffDriveEnv(gymnasium.Env):
             "it and make the env again (SubprocVecEnv takes a function that makes it)"
         )
 
+    def _refuse_if_closed(self, call: str) -> None:
+        if self._stepper.client is None:
+            raise gymnasium.error.ClosedEnvironmentError(
+                f"{call}() on a closed DiffDrive-v0 env: close() disconnected its pybullet client; "
+                'make another env (gymnasium.make("iqlsim/DiffDrive-v0", ...)) to drive again'
+            )
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._refuse_if_closed("reset")
         # Nothing here is random (the start pose is the plan's); the seed is accepted so that
         # callers can treat this env like any other.
         if options:
@@ -275,6 +293,7 @@ class DiffDriveEnv(gymnasium.Env):
         return observation, self._info(measurement, reached_goal=False, failure=None)
 
     def step(self, action):
+        self._refuse_if_closed("step")
         cfg = self.config
         torques = np.asarray(action, dtype=np.float64).reshape(2) * cfg.motor_torque_limit_nm
         measurement = self._stepper.step(float(torques[0]), float(torques[1]))  # saturates them
@@ -416,3 +435,44 @@ class PDPolicy:
             target_is_goal=bool(o[OBS["target_is_goal"]] > 0.5),
         )
         return np.array([command.torque_left_nm, command.torque_right_nm], dtype=np.float64)
+
+
+class PDResidual(gymnasium.Wrapper):
+    """DiffDrive-v0 steered by the PD follower plus a learnt correction: residual policy
+    learning (Silver et al. 2018, arXiv:1812.06298; Johannink et al. 2019, arXiv:1812.03201).
+
+    The wrapped env's action is the residual, ``Box(-1, 1, (2,), float32)``; the robot receives
+    ``PDPolicy(measurement) + residual_scale * residual``, clipped to the motor limit's [-1, 1].
+    The PD follower reads the unclipped measurement, as ``sim.runner.simulate`` drives it, once
+    per step (it keeps memory between calls), so a zero residual drives the PD follower's run
+    exactly: a learner starts from a policy that reaches the goal and has only to learn what
+    improves on it. ``pd_action`` is the follower's action for the coming step (a policy may
+    observe it: the recipe in ``examples/residual_diffdrive.py`` does). Observations, rewards
+    and the episode's end are the env's; ``info["pd_action"]`` and ``info["action"]`` are the
+    follower's action of the step and the one sent."""
+
+    def __init__(self, env: gymnasium.Env, residual_scale: float = 0.25):
+        super().__init__(env)
+        if not 0.0 < residual_scale <= 2.0:
+            raise ValueError(f"residual_scale {residual_scale!r}: must be above 0 and at most 2")
+        self.residual_scale = float(residual_scale)
+        self.pd = PDPolicy(env.unwrapped.config)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        #: The PD follower's action for the coming step; None before the first reset.
+        self.pd_action: np.ndarray | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        observation, info = self.env.reset(seed=seed, options=options)
+        self.pd.reset()
+        self.pd_action = self.pd(self.env.unwrapped.unclipped_observation)
+        return observation, info
+
+    def step(self, residual):
+        if self.pd_action is None:
+            raise gymnasium.error.ResetNeeded("PDResidual: call reset() before step()")
+        pd_action = self.pd_action
+        correction = np.float32(self.residual_scale) * np.asarray(residual, dtype=np.float32).reshape(2)
+        action = np.clip(pd_action + correction, -1.0, 1.0).astype(np.float32)
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        self.pd_action = self.pd(self.env.unwrapped.unclipped_observation)
+        return observation, reward, terminated, truncated, {**info, "pd_action": pd_action, "action": action}

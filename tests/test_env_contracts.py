@@ -117,6 +117,7 @@ def test_the_module_prefixed_id_works_in_fresh_subprocesses_as_vec_envs_start_th
 
 
 SCRIPT = """\
+{first}
 import gymnasium
 import numpy as np
 {top}
@@ -135,24 +136,88 @@ if __name__ == "__main__":
 
 
 @pytest.mark.parametrize(
-    ("context", "imported_at_the_top"), [("forkserver", True), ("spawn", True), ("forkserver", False)]
+    ("context", "where"),
+    [("forkserver", "top"), ("spawn", "top"), ("spawn", "before gymnasium"), ("forkserver", "guarded")],
 )
 def test_the_plain_id_works_in_fresh_workers_if_the_script_imports_iqlsim_at_its_top(
-    context, imported_at_the_top, tmp_path
+    context, where, tmp_path
 ):
     # forkserver (SubprocVecEnv's default) and spawn workers import the main script first, as
-    # __mp_main__, so its top-level imports run there; what sits under `if __name__ == "__main__":`
-    # does not (docs/planner.md, "In worker processes").
-    top, guarded = ("import iqlsim", "") if imported_at_the_top else ("", "import iqlsim")
+    # __mp_main__, so its top-level imports run there, in either order with gymnasium's; what sits
+    # under `if __name__ == "__main__":` does not (docs/planner.md, "In worker processes").
+    lines = {"first": "", "top": "", "guarded": ""}
+    lines[{"top": "top", "before gymnasium": "first", "guarded": "guarded"}[where]] = "import iqlsim"
     script = tmp_path / "train.py"
-    script.write_text(SCRIPT.format(top=top, guarded=guarded, context=context))
+    script.write_text(SCRIPT.format(context=context, **lines))
     done = subprocess.run(
         [sys.executable, str(script)], capture_output=True, text=True, timeout=300, cwd=tmp_path
     )
-    if imported_at_the_top:
+    if where != "guarded":
         assert done.returncode == 0 and done.stdout.strip() == "stepped", done.stderr
     else:
         assert done.returncode != 0 and "Namespace iqlsim not found" in done.stderr
+
+
+IMPORT_ORDERS = {
+    "iqlsim first": "import iqlsim\nassert 'gymnasium' not in sys.modules\nimport gymnasium",
+    "gymnasium first": "import gymnasium\nimport iqlsim",
+    "a gymnasium submodule first": "import iqlsim\nfrom gymnasium.spaces import Discrete\nimport gymnasium",
+    "iqlsim.envs alone": "import iqlsim.envs\nimport gymnasium",
+}
+
+
+@pytest.mark.parametrize("order", IMPORT_ORDERS)
+def test_the_ids_are_registered_whichever_of_iqlsim_and_gymnasium_is_imported_first(order):
+    # import iqlsim never imports gymnasium (0.2-0.3 s the command line does not need): the ids are
+    # registered once gymnasium is imported, by a hook that then leaves sys.meta_path and leaves
+    # gymnasium's loader as it was.
+    code = f"""\
+import sys
+{IMPORT_ORDERS[order]}
+env = gymnasium.make("iqlsim/Grid-v0")
+env.reset(seed=0)
+assert "iqlsim/Grid-u_trap-v0" in gymnasium.registry and "iqlsim/DiffDrive-v0" in gymnasium.registry
+assert not any(getattr(f, "is_iqlsim_hook", False) for f in sys.meta_path), sys.meta_path
+assert "exec_module" not in vars(gymnasium.__loader__) and gymnasium.__spec__.loader is gymnasium.__loader__
+print("made")
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "made", done.stderr
+
+
+def test_import_iqlsim_does_not_import_gymnasium():
+    code = "import sys, iqlsim; print(sorted(m for m in sys.modules if m.split('.')[0] == 'gymnasium'))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "[]", done.stderr
+
+
+def test_a_failed_gymnasium_import_leaves_the_hook_to_register_the_ids_at_the_next():
+    # A gymnasium whose __init__ raises once (a broken install being repaired, say): the next
+    # import, which succeeds, still registers the ids.
+    code = """\
+import builtins, sys
+import iqlsim
+real_import, failed = builtins.__import__, []
+def import_failing_once(name, *args, **kwargs):
+    if name.startswith("gymnasium.envs") and not failed:
+        failed.append(name)
+        raise ImportError("a broken gymnasium")
+    return real_import(name, *args, **kwargs)
+builtins.__import__ = import_failing_once
+try:
+    import gymnasium
+except ImportError as error:
+    print("failed:", error)
+builtins.__import__ = real_import
+for name in [m for m in sys.modules if m.split(".")[0] == "gymnasium"]:
+    del sys.modules[name]
+import gymnasium
+gymnasium.make("iqlsim/Grid-v0").reset(seed=0)
+print("made")
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == ["failed: a broken gymnasium", "made"], done.stdout
 
 
 ENV_IDS = [

@@ -78,3 +78,102 @@ def test_the_example_trains_and_reports_in_a_smoke_run(tmp_path):
     assert [line.split()[0] for line in lines] == ["DQN"] * 3 + ["PPO"] * 2 + ["PD"], done.stdout
     assert "DQN greedy policy reached the goal from" in lines[1] and "free cells" in lines[1]
     assert lines[-1].startswith("PD follower: return") and "reached the goal" in lines[-1]
+
+
+RECIPE = EXAMPLE.with_name("residual_diffdrive.py")
+
+
+def _recipe_module():
+    import importlib.util
+
+    if "residual_diffdrive" not in sys.modules:  # its dataclasses look their module up there
+        spec = importlib.util.spec_from_file_location("residual_diffdrive", RECIPE)
+        sys.modules["residual_diffdrive"] = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(sys.modules["residual_diffdrive"])
+    return sys.modules["residual_diffdrive"]
+
+
+def _recipe_env(recipe, **kwargs):
+    from iqlsim.sim.robots import resolve_robot
+    from iqlsim.worlds import resolve_world
+
+    robot = resolve_robot("husky").config().validate()
+    return recipe.PlannedPaths(resolve_world("two_walls"), robot, 0.25, 1e-3, **kwargs)
+
+
+@pytest.mark.physics
+def test_the_recipes_env_passes_sb3s_check_env_without_a_warning():
+    recipe = _recipe_module()
+    env = _recipe_env(recipe)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(env, warn=True)
+    finally:
+        env.close()
+
+
+def _trained_pairs(recipe, held_out=frozenset(), episodes: int = 12) -> list:
+    env = _recipe_env(recipe, held_out=held_out)
+    try:
+        infos = [env.reset(seed=0)[1]] + [env.reset()[1] for _ in range(episodes - 1)]
+    finally:
+        env.close()
+    return [(info["start"], info["goal"]) for info in infos]
+
+
+@pytest.mark.physics
+def test_the_recipe_never_trains_on_a_held_out_pair_and_draws_the_same_pairs_from_a_seed():
+    recipe = _recipe_module()
+    drawer = _recipe_env(recipe)
+    held_out = recipe.held_out_pairs(drawer, 6, seed=7)
+    assert recipe.held_out_pairs(drawer, 6, seed=7) == held_out and len(set(held_out)) == 6
+    drawer.close()
+    free = _trained_pairs(recipe)
+    assert _trained_pairs(recipe) == free and len(set(free)) > 1
+    # Hold out pairs that training would have driven: it drives others instead.
+    skipping = _trained_pairs(recipe, held_out=frozenset(free[1:12:2]))
+    assert not set(skipping) & set(free[1:12:2]) and skipping[0] == free[0]
+
+
+SMOKE = ["--steps", "128", "--n-steps", "64", "--eval-episodes", "2"]
+
+
+@pytest.mark.physics
+def test_the_recipe_trains_evaluates_and_prints_both_success_rates_in_a_smoke_run(tmp_path):
+    done = subprocess.run(
+        [sys.executable, str(RECIPE), *SMOKE], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert len(lines) == 4, lines
+    assert lines[0].startswith("Residual PPO on DiffDrive-v0 (husky on two_walls), 128 steps")
+    assert lines[1].startswith("held out: 2 start/goal pairs")
+    assert lines[2].startswith("residual PPO (greedy): success ") and " of 2 (" in lines[2]
+    assert lines[3].startswith("PD follower:") and " of 2 (" in lines[3]
+    assert list(tmp_path.iterdir()) == []  # it writes nothing
+
+
+@pytest.mark.physics
+def test_the_recipe_gives_the_same_figures_twice_with_the_same_seed(capsys):
+    import torch
+
+    recipe = _recipe_module()
+    config = recipe.from_args(recipe.Config, _recipe_parser(recipe).parse_args(SMOKE))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(config.torch_threads)
+    try:
+        runs = [recipe.run(config) for _ in range(2)]
+    finally:
+        torch.set_num_threads(threads)
+    capsys.readouterr()
+    assert runs[0]["learnt"] == runs[1]["learnt"] and runs[0]["follower"] == runs[1]["follower"]
+    assert len(runs[0]["learnt"]) == 2
+
+
+def _recipe_parser(recipe):
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    recipe.add_options(parser, recipe.Config)
+    return parser

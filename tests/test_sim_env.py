@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 import iqlsim  # noqa: F401  (registers the env ids)
 from iqlsim.envs import DIFFDRIVE_ENV_ID
 from iqlsim.sim.config import SimConfig
-from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
+from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy, PDResidual
 from iqlsim.sim.robots import robot_names
 from iqlsim.sim.runner import simulate
 
@@ -289,3 +289,112 @@ def test_human_rendering_is_refused_at_construction_naming_what_to_use(make):
         make(render_mode="human")
     assert "render_mode='rgb_array'" in str(refused.value) and "RecordVideo" in str(refused.value)
     assert "iqlsim simulate --video" in str(refused.value)
+
+
+# -- a closed env ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("call", ["step", "reset"])
+def test_a_closed_env_refuses_to_drive_with_gymnasiums_closed_environment_error(call):
+    env = gymnasium.make(DIFFDRIVE_ENV_ID)
+    env.reset(seed=0)
+    env.close()
+    env.close()  # a second close does nothing
+    act = {"step": lambda: env.step(env.action_space.sample()), "reset": lambda: env.reset(seed=0)}[call]
+    with pytest.raises(gymnasium.error.ClosedEnvironmentError) as refused:
+        act()
+    message = str(refused.value)
+    assert message.startswith(f"{call}() on a closed DiffDrive-v0 env") and "make another env" in message
+    assert "Not connected to physics server" not in message
+
+
+def test_a_closed_env_still_renders_its_last_state():
+    env = DiffDriveEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    before = env.render()
+    env.close()
+    assert np.array_equal(env.render(), before)
+
+
+# -- residual policies -------------------------------------------------------------------------
+
+
+def _residual_run(env, residual, episodes: int = 1) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Drive PDResidual(env) with a constant residual for ``episodes`` episodes: the last one's
+    measurements, actions sent and end."""
+    driver = PDResidual(env, residual_scale=0.1)
+    for _ in range(episodes):
+        driver.reset(seed=0)
+        seen, sent = [env.unclipped_observation], []
+        for _ in range(5000):
+            _, _, terminated, truncated, info = driver.step(np.asarray(residual, dtype=np.float32))
+            seen.append(env.unclipped_observation)
+            sent.append(info["action"])
+            if terminated or truncated:
+                break
+    return np.array(seen), np.array(sent), info
+
+
+def _pd_run(env) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The runner's loop: PDPolicy on the unclipped measurement of the bare env."""
+    policy = PDPolicy(env.config)
+    env.reset(seed=0)
+    seen, sent = [env.unclipped_observation], []
+    for _ in range(5000):
+        action = policy(env.unclipped_observation)
+        _, _, terminated, truncated, info = env.step(action)
+        seen.append(env.unclipped_observation)
+        sent.append(action)
+        if terminated or truncated:
+            break
+    return np.array(seen), np.array(sent), info
+
+
+@pytest.mark.parametrize(
+    ("robot", "world"), [("default", None), ("husky", "two_walls")]
+)  # the Husky's PD follower saturates its torques: the clip is exercised too
+def test_a_zero_residual_drives_the_pd_followers_run_exactly(robot, world):
+    from iqlsim.envs import make_diffdrive
+
+    env = make_diffdrive(world=world, robot=robot)
+    try:
+        residual = _residual_run(env, [0.0, 0.0], episodes=2)  # a reset forgets the last episode
+        follower = _pd_run(env)
+    finally:
+        env.close()
+    assert np.array_equal(residual[0], follower[0]) and np.array_equal(residual[1], follower[1])
+    assert residual[2]["reached_goal"] and follower[2]["reached_goal"]
+    assert {k: v for k, v in residual[2].items() if k not in ("pd_action", "action")} == follower[2]
+    run = simulate(env.world, env.waypoints_m, env.config)  # the physics check drives the same run
+    assert np.array_equal(run.trace.x, residual[0][:, OBS["x_m"]])
+    assert np.array_equal(run.trace.yaw, residual[0][:, OBS["yaw_rad"]])
+
+
+def test_a_residual_is_added_to_the_pd_action_at_its_scale_and_clipped():
+    env = DiffDriveEnv(robot="husky")
+    try:
+        seen, sent, _ = _residual_run(env, [1.0, -1.0])
+        driver = PDResidual(env, residual_scale=0.1)
+        driver.reset(seed=0)
+        _, _, _, _, info = driver.step(np.array([1.0, -1.0], dtype=np.float32))
+        expected = np.clip(info["pd_action"] + np.float32(0.1) * np.array([1, -1], np.float32), -1, 1)
+        assert np.array_equal(info["action"], expected) and not np.array_equal(
+            info["action"], info["pd_action"]
+        )
+        follower = _pd_run(env)
+    finally:
+        env.close()
+    assert np.abs(sent).max() <= 1.0
+    assert not np.array_equal(seen[: len(follower[0])], follower[0][: len(seen)])  # it drove differently
+
+
+def test_a_residual_wrapper_refuses_a_step_before_reset_and_a_scale_out_of_range():
+    env = DiffDriveEnv()
+    try:
+        with pytest.raises(gymnasium.error.ResetNeeded, match="reset"):
+            PDResidual(env).step(np.zeros(2, dtype=np.float32))
+        for scale in (0.0, -0.1, 2.5):
+            with pytest.raises(ValueError, match="residual_scale"):
+                PDResidual(env, residual_scale=scale)
+    finally:
+        env.close()

@@ -13,7 +13,7 @@ import pytest
 
 from iqlsim.cli import COMMAND_MODULES
 
-HEAVY = ("numpy", "numba", "matplotlib", "pybullet", "cv2", "scipy", "dask", "torch")
+HEAVY = ("numpy", "numba", "matplotlib", "pybullet", "cv2", "scipy", "gymnasium", "dask", "torch")
 
 _PROBE = """
 import json, sys
