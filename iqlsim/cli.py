@@ -74,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
     """SIGTERM (``kill``, a job scheduler's stop, ``timeout``) stops the command as Ctrl-C does:
-    a KeyboardInterrupt, so every pool ends its workers (iqlsim.workers) on the way out."""
+    a KeyboardInterrupt, so every pool ends its workers (iqlsim.core.workers) on the way out."""
 
     def interrupt(signum, frame):  # noqa: ARG001 - signal's signature
         raise KeyboardInterrupt
@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     args.argv = argv
     action = getattr(args, "world_command", None) or getattr(args, "path_command", None)
     name = " ".join(filter(None, ["iqlsim", args.command, action]))
-    from iqlsim.workers import EXIT_WORKER_LOST, WorkerLost
+    from iqlsim.core.workers import EXIT_WORKER_LOST, WorkerLost
 
     try:
         with warnings.catch_warnings(), _sigterm_as_interrupt():

@@ -2,7 +2,7 @@
 
 Each field of a config dataclass carries its one-line documentation in
 ``field(metadata={"help": ...})`` and, for a number, its range (``"bound"``, an
-:class:`iqlsim.bounds.Bound`); :func:`add_options` turns every field into ``--field-name``, its
+:class:`iqlsim.core.bounds.Bound`); :func:`add_options` turns every field into ``--field-name``, its
 range checked as it is parsed (:class:`InRange`), and :func:`from_args` builds the dataclass
 back from the parsed namespace. Numbers are parsed by :func:`whole_number` and
 :func:`real_number`, which show a refused text shortened (argparse's own ``invalid int value``
@@ -16,7 +16,7 @@ import dataclasses
 import typing
 from typing import Any, TypeVar
 
-from iqlsim.bounds import Bound, field_bound, shown_value
+from iqlsim.core.bounds import Bound, field_bound, shown_value
 from iqlsim.worlds.inputs import shown
 
 T = TypeVar("T")
@@ -55,7 +55,7 @@ _NUMBER_TYPES = {int: whole_number, float: real_number}
 
 
 class InRange(argparse.Action):
-    """Store a number only if it lies in its ``bound`` (an :class:`iqlsim.bounds.Bound`), else
+    """Store a number only if it lies in its ``bound`` (an :class:`iqlsim.core.bounds.Bound`), else
     the usage error is the line the config's own validation gives: ``--physics-hz 0: must be
     a whole number from 60 to 10,000 (why)``. ``add_argument(..., action=InRange, bound=B)``."""
 

@@ -13,7 +13,7 @@ results written before there were robots):
 
 A run whose plan has fewer than two waypoints has nothing to drive: its physics dict says
 ``reached_goal: false, failure: "no_path"`` with every figure null. A run whose worker process
-kept dying (:mod:`iqlsim.workers`: killed twice running alone, out of memory or a crash) says
+kept dying (:mod:`iqlsim.core.workers`: killed twice running alone, out of memory or a crash) says
 ``failure: "worker_lost"`` with every figure null; the report leaves it out of its tables and
 names it.
 """
@@ -27,6 +27,7 @@ from collections.abc import Callable
 import numpy as np
 
 from iqlsim.claims import BASELINES, TABLE_ORDER, verdict_cell
+from iqlsim.core.workers import map_in_workers
 from iqlsim.planner.algorithms import algo_label
 from iqlsim.planner.config import REFERENCES
 from iqlsim.records import counted, fixed_budget, protocol_of
@@ -34,7 +35,6 @@ from iqlsim.sim.config import SimConfig
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.result import METRIC_KEYS
 from iqlsim.stats import BOOTSTRAP_SEED, Comparison, Verdict, judge_family, mean_sd, mean_sd_text
-from iqlsim.workers import map_in_workers
 from iqlsim.worlds import World
 from iqlsim.worlds.frames import world_frame
 
@@ -215,7 +215,7 @@ def simulate_runs(
             driven.append(_simulate_one(task))
             one_done()
     else:
-        # iqlsim.workers: the workers end with the command, and a run whose worker died is
+        # iqlsim.core.workers: the workers end with the command, and a run whose worker died is
         # driven again alone; one that kills its worker every time is recorded as lost.
         driven = map_in_workers(
             _simulate_one, distinct, jobs, on_result=one_done, on_lost=lambda _: _no_path(LOST)

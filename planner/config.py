@@ -2,7 +2,7 @@
 
 The paper gives none of these values; ``docs/planner.md`` explains each default. Every field is
 also a command-line option (``--field-name``), generated from this dataclass, and every number
-declares its range here once (``iqlsim.bounds.Bound``), which the option, the sweep file and
+declares its range here once (``iqlsim.core.bounds.Bound``), which the option, the sweep file and
 :meth:`PlannerConfig.validate` all check.
 """
 
@@ -12,7 +12,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from iqlsim.bounds import Bound, field_bound
+from iqlsim.core.bounds import Bound, field_bound
 from iqlsim.worlds.limits import MAX_SIDE_CELLS
 
 ALGORITHMS = ("cql", "sarsa", "nnql", "iql")

@@ -35,13 +35,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from iqlsim.core.workers import WorkerLost, map_in_workers
 from iqlsim.planner import kernel
 from iqlsim.planner.algorithms import get_algorithm, initial_q_table
 from iqlsim.planner.fastexp import temperature_scale
 from iqlsim.planner.model import N_HEADINGS, NO_HEADING, GridModel
 from iqlsim.planner.selection import n_uniforms, schedules
 from iqlsim.planner.stream import jumps, stream_start
-from iqlsim.workers import WorkerLost, map_in_workers
 
 #: The plain loop draws each run's uniforms from its generator in blocks of this many steps
 #: (one stream, however it is cut; the kernel reads it number by number, planner.stream).
@@ -491,7 +491,7 @@ def _train_in_workers(
     # Compile (or load from numba's cache) here first, so that forked workers inherit the
     # kernel and spawned ones find it cached instead of each compiling their own.
     kernel.warm_up()
-    # A pool of iqlsim.workers: its workers end with the command (Ctrl-C, SIGTERM, kill -9), and
+    # A pool of iqlsim.core.workers: its workers end with the command (Ctrl-C, SIGTERM, kill -9), and
     # a share whose worker died (the OOM killer) is trained again, alone, in a pool of its own.
     n_shares = min(len(specs), 4 * jobs)  # several per worker, to even out slow and fast runs
     shares = [list(range(first, len(specs), n_shares)) for first in range(n_shares)]

@@ -4,7 +4,7 @@ The robot defaults are a TurtleBot3 Burger (ROBOTIS e-manual figures: about 1 kg
 160 mm track, 0.22 m/s and 2.84 rad/s top speeds, XL430 wheel motors of 1.4 N m stall torque at
 11.1 V), which fits a 0.5 m cell with room either side. The command line is generated from the
 fields (``iqlsim.options``), so each default is written once, here, and so is each number's
-range (``iqlsim.bounds.Bound``; docs/simulation.md lists them with their reasons): the options,
+range (``iqlsim.core.bounds.Bound``; docs/simulation.md lists them with their reasons): the options,
 robot files, sweep files and :meth:`SimConfig.validate` all check against it.
 """
 
@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
-from iqlsim.bounds import Bound, field_bound
+from iqlsim.core.bounds import Bound, field_bound
 from iqlsim.sim.errors import SimError
 
 if TYPE_CHECKING:
@@ -317,7 +317,7 @@ class SimConfig:
 
     def validate(self) -> SimConfig:
         """Raise :class:`SimError` naming the option and the fix for any impossible value: a
-        number outside its field's range (``iqlsim.bounds``), or values that cannot go together."""
+        number outside its field's range (``iqlsim.core.bounds``), or values that cannot go together."""
         for item in dataclasses.fields(self):
             bound = field_bound(item)
             if bound is not None:

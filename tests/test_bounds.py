@@ -31,7 +31,7 @@ def test_compare_refuses_a_thousand_workers(tmp_path, capsys):
 
 
 def test_more_workers_than_runs_start_only_as_many(monkeypatch):
-    import iqlsim.workers as workers
+    import iqlsim.core.workers as workers
 
     seen = []
 

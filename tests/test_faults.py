@@ -118,7 +118,7 @@ def test_an_output_that_is_a_folder_gets_one_fix(tmp_path, capsys, command, fold
 
 
 def test_a_lost_worker_without_a_description_is_named_by_its_item():
-    from iqlsim.workers import WorkerLost
+    from iqlsim.core.workers import WorkerLost
 
     message = str(WorkerLost(3, 2, 5, 8))
     assert "the worker process of item 3 (counting from 0) died 2 times" in message, message
@@ -127,9 +127,9 @@ def test_a_lost_worker_without_a_description_is_named_by_its_item():
 
 def test_a_lost_share_of_many_runs_names_a_few_and_counts_the_rest(monkeypatch):
     import iqlsim.planner.train as train
+    from iqlsim.core.workers import WorkerLost
     from iqlsim.planner.model import build_model
     from iqlsim.planner.protocols import protocol_config
-    from iqlsim.workers import WorkerLost
     from iqlsim.worlds import resolve_world
 
     def lost(function, items, jobs, on_result=None):
@@ -151,7 +151,7 @@ def test_a_worker_dies_with_its_parent_without_looking_for_libc():
     code = (
         "import ctypes, ctypes.util, threading\n"
         "ctypes.util.find_library = lambda name: (_ for _ in ()).throw(AssertionError(name))\n"
-        "from iqlsim.workers import die_with_parent\n"
+        "from iqlsim.core.workers import die_with_parent\n"
         "die_with_parent()\n"
         "signal = ctypes.c_int()\n"
         "ctypes.CDLL(None).prctl(2, ctypes.byref(signal), 0, 0, 0)  # PR_GET_PDEATHSIG\n"

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from iqlsim.bounds import bounds_table, field_bound
 from iqlsim.cli import main
+from iqlsim.core.bounds import bounds_table, field_bound
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.protocols import PROTOCOLS, protocol_config
 from iqlsim.sim.config import SimConfig

@@ -35,6 +35,8 @@ from typing import Any
 
 import yaml
 
+from iqlsim.core.text import shown  # also worlds.inputs.shown, as its importers know it
+
 MAX_DEPTH = 50
 """Deepest nesting of lists and mappings any input format needs (a nav_path pose is 5 deep):
 the outermost list or mapping is level 1, each one inside it a level more, and a scalar adds
@@ -42,8 +44,6 @@ none, in YAML and JSON alike (``[[1]]`` is 2 deep)."""
 MAX_INT_DIGITS = 20
 """Longest integer any input holds (a 64-bit seed has 20 digits); longer ones are refused, so
 that no reader meets Python's int-to-float overflow or its 4300-digit conversion limit."""
-SHOWN_CHARS = 80
-"""How much of a value an error message shows."""
 MAX_IMAGE_PIXELS = 4096 * 4096
 """Largest image an import decodes (its decoding and occupancy take ~40 bytes a pixel)."""
 MAX_IMAGE_BYTES = 256 * 1024 * 1024
@@ -60,58 +60,6 @@ class InputError(Exception):
     def where(self) -> str:
         place = "" if self.line is None else f":{self.line}" + ("" if self.col is None else f":{self.col}")
         return self.path + place
-
-
-# -- showing a value ------------------------------------------------------------------------
-class _Full(Exception):
-    pass
-
-
-def shown(value: Any, limit: int = SHOWN_CHARS) -> str:
-    """``repr(value)`` cut to ``limit`` characters, computed without ever building more than
-    that: the repr of a value built from shared parts (YAML aliases) can be exponentially
-    long, and that of an integer of more than 4300 digits raises."""
-    parts: list[str] = []
-    room = [limit + 1]
-
-    def emit(text: str) -> None:
-        parts.append(text[: room[0]])
-        room[0] -= len(text)
-        if room[0] <= 0:
-            raise _Full
-
-    def walk(item: Any) -> None:
-        # Every level writes at least one character, so the walk is at most ``limit`` deep.
-        if isinstance(item, (list, tuple, set, frozenset)):
-            opening, closing = {list: "[]", tuple: "()"}.get(type(item), "{}")
-            emit(opening)
-            for index, part in enumerate(item):
-                if index:
-                    emit(", ")
-                walk(part)
-            emit(closing)
-        elif isinstance(item, dict):
-            emit("{")
-            for index, (key, part) in enumerate(item.items()):
-                if index:
-                    emit(", ")
-                walk(key)
-                emit(": ")
-                walk(part)
-            emit("}")
-        elif isinstance(item, (str, bytes)):
-            emit(repr(item[: room[0]]))
-        elif isinstance(item, int) and not isinstance(item, bool) and item.bit_length() > 64:
-            emit(f"<an integer of {int(item.bit_length() * 0.30103) + 1} digits>")
-        else:  # a number, None, or a date: a short repr
-            emit(repr(item)[: room[0]])
-
-    try:
-        walk(value)
-    except _Full:
-        pass
-    text = "".join(parts)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 # -- reading a file -------------------------------------------------------------------------

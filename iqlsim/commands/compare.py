@@ -13,7 +13,6 @@ from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from iqlsim.bounds import Bound
 from iqlsim.commands.common import (
     add_plan_options,
     add_quiet_option,
@@ -23,6 +22,7 @@ from iqlsim.commands.common import (
     say_fitted,
     world_robot,
 )
+from iqlsim.core.bounds import Bound
 from iqlsim.errors import UsageError
 from iqlsim.options import InRange, add_options, from_args, seed
 from iqlsim.planner.algorithms import LEARNERS
@@ -146,8 +146,8 @@ def run(args: argparse.Namespace) -> int:
 def _warn_lost_physics(runs: list[dict], robots: list) -> int:
     """One line on stderr per robot that lost runs' physics with their worker process (the
     report names them and leaves them out); exit code EXIT_WORKER_LOST if any, else 0."""
+    from iqlsim.core.workers import EXIT_WORKER_LOST
     from iqlsim.physics import describe_runs, for_robot, lost_runs
-    from iqlsim.workers import EXIT_WORKER_LOST
 
     code = 0
     for robot in robots:

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from iqlsim.bounds import Bound
+from iqlsim.core.bounds import Bound
 from iqlsim.errors import UsageError
 from iqlsim.io import write_files_atomic, write_png_atomic, write_text_atomic
 from iqlsim.options import InRange

@@ -32,11 +32,11 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from iqlsim.core.workers import shutdown as _shutdown  # one mechanism for every pool (iqlsim.core.workers)
+from iqlsim.core.workers import worker_signals as _worker_signals
 from iqlsim.errors import UsageError
 from iqlsim.sweep.spec import RunTask
 from iqlsim.sweep.task import Outcome, attempt, run_task, software
-from iqlsim.workers import shutdown as _shutdown  # one mechanism for every pool (iqlsim.workers)
-from iqlsim.workers import worker_signals as _worker_signals
 
 MAX_ATTEMPTS = 3
 LOCAL = "local"

@@ -28,6 +28,7 @@ SOURCES = {
     "iqlsim": ("*.py",),
     "iqlsim.commands": ("*.py",),
     "iqlsim.sweep": ("*.py",),
+    "iqlsim.core": ("*.py",),
     "iqlsim.sim": ("*.py", "assets/*.urdf", "robots/*.yaml"),
     "iqlsim.planner": ("*.py",),
     "iqlsim.worlds": ("*.py", "*.yaml"),

@@ -21,7 +21,7 @@ import numbers
 from dataclasses import dataclass
 from typing import Any
 
-from iqlsim.worlds.inputs import shown
+from iqlsim.core.text import shown
 
 #: An integer of at most this many bits is shown in full in a refusal (77 digits); a longer one
 #: by its number of digits (its ``str`` is long, and for more than 4300 digits raises).

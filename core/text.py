@@ -1,0 +1,63 @@
+"""How a value from a user's input is quoted in a message: short, whatever the value.
+
+The foundation every package stands on (``core/``): nothing here imports another part of
+iqlsim, so ``worlds``, ``planner``, ``sim`` and the command line can all say what they were given.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+SHOWN_CHARS = 80
+"""How much of a value an error message shows."""
+
+
+class _Full(Exception):
+    pass
+
+
+def shown(value: Any, limit: int = SHOWN_CHARS) -> str:
+    """``repr(value)`` cut to ``limit`` characters, computed without ever building more than
+    that: the repr of a value built from shared parts (YAML aliases) can be exponentially
+    long, and that of an integer of more than 4300 digits raises."""
+    parts: list[str] = []
+    room = [limit + 1]
+
+    def emit(text: str) -> None:
+        parts.append(text[: room[0]])
+        room[0] -= len(text)
+        if room[0] <= 0:
+            raise _Full
+
+    def walk(item: Any) -> None:
+        # Every level writes at least one character, so the walk is at most ``limit`` deep.
+        if isinstance(item, (list, tuple, set, frozenset)):
+            opening, closing = {list: "[]", tuple: "()"}.get(type(item), "{}")
+            emit(opening)
+            for index, part in enumerate(item):
+                if index:
+                    emit(", ")
+                walk(part)
+            emit(closing)
+        elif isinstance(item, dict):
+            emit("{")
+            for index, (key, part) in enumerate(item.items()):
+                if index:
+                    emit(", ")
+                walk(key)
+                emit(": ")
+                walk(part)
+            emit("}")
+        elif isinstance(item, (str, bytes)):
+            emit(repr(item[: room[0]]))
+        elif isinstance(item, int) and not isinstance(item, bool) and item.bit_length() > 64:
+            emit(f"<an integer of {int(item.bit_length() * 0.30103) + 1} digits>")
+        else:  # a number, None, or a date: a short repr
+            emit(repr(item)[: room[0]])
+
+    try:
+        walk(value)
+    except _Full:
+        pass
+    text = "".join(parts)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
