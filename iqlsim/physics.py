@@ -448,7 +448,11 @@ def physics_report_section(
             lines.append("| " + " | ".join(cells) + " |")
         for path in (p for p in paths if p["world"] == world):
             physics = path["physics"]
-            cells = [f"path `{path['label']}`", "1/1" if physics.get("reached_goal") else "0/1"]
+            scaled = physics.get("path_scaled_by", 1.0)
+            label = f"path `{path['label']}`" + (
+                "" if scaled == 1.0 else f" (scaled {scaled:g}x with the cells)"
+            )
+            cells = [label, "1/1" if physics.get("reached_goal") else "0/1"]
             for _, key, per_wheel in PHYSICS_COLUMNS:
                 if key != "collisions":
                     value = metric_value(physics, key, per_wheel)
@@ -524,12 +528,14 @@ def median_caption(world: str, robot: str, chosen: dict, n_runs: int, physics: d
     from iqlsim.sim.render import outcome_text
 
     label = algo_label(chosen["algo"])
+    states = f"{chosen.get('state', 'cell')} states"
     if chosen["algo"] in REFERENCES:
         which = f"{label}, the exact reference (deterministic: one run)"
-    else:
+    else:  # the protocol too: runs of two protocols must not share a caption
         which = f"{label}, seed {chosen.get('seed')}: the median of {n_runs} runs by {_label(key)}"
+        states += f", protocol {protocol_of(chosen)}"
     return [
-        f"{world} ({chosen.get('state', 'cell')} states), robot {robot}: {which}",
+        f"{world} ({states}), robot {robot}: {which}",
         f"{_quantity('torque_rms_nm', physics)}, {_quantity('min_clearance_m', physics)}; {outcome_text(physics)}",
     ]
 

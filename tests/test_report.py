@@ -225,6 +225,14 @@ def test_snapshot_captions_say_what_the_report_says_and_no_seed_for_an_exact_ref
         "two_walls", "burger", {"algo": "cql", "seed": 14, "state": "cell"}, 30, physics, "torque_rms_nm"
     )
     assert learner[0].endswith("CQL, seed 14: the median of 30 runs by torque RMS (N m)")
+    by_protocol = {  # two protocols' median runs never share a caption
+        protocol: median_caption(
+            "two_walls", "burger", {"algo": "cql", "seed": 14, "state": "cell", "protocol": protocol}, 30,
+            physics, "torque_rms_nm",
+        )[0]
+        for protocol in ("settled", "paper")
+    }  # fmt: skip
+    assert by_protocol["settled"] != by_protocol["paper"] and "protocol paper" in by_protocol["paper"]
     assert (
         snapshot_alt("optimal", "burger", "two_walls", "cell")
         == "optimal (exact reference), robot burger, two_walls (cell states)"

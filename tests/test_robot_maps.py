@@ -241,10 +241,20 @@ def test_a_path_from_another_planner_sits_beside_the_planners_in_the_report(tmp_
     assert path["label"] == "other_planner" and set(path["physics"]) == {"burger", "jackal"}
     # The exported shortest path drives as the shortest reference's plan does, robot by robot.
     shortest = next(r for r in results["runs"] if r["algo"] == "shortest")
+    scales = {}
     for robot in ("burger", "jackal"):
-        assert path["physics"][robot] == shortest["physics"][robot]
+        driven = dict(path["physics"][robot])
+        scales[robot] = driven.pop("path_scaled_by")  # --cell-size fit scales the path with the cells
+        assert driven == shortest["physics"][robot]
     report = (out / "report.md").read_text()
-    assert report.count("| path `other_planner` | 1/1 |") == 2  # one table per robot
+    assert report.count("| path `other_planner`") == 2  # one table per robot
+    for scale in scales.values():  # a scaled path says so in its row
+        row = (
+            "| path `other_planner` | 1/1 |"
+            if scale == 1.0
+            else f"(scaled {scale:g}x with the cells) | 1/1 |"
+        )
+        assert row in report
     # 'iqlsim report' draws the same report from the saved results, robots and paths included.
     again = tmp_path / "again"
     again.mkdir()

@@ -369,7 +369,14 @@ def _simulate(runs, worlds, states, algos, protocols, robots, paths, args):
         for path in paths:  # a path's metres scale with the grid (--cell-size), like the cells
             world = robot.drives_on[path["world"]]
             scale = world.cell_size_m / next(w for w in worlds if w.name == path["world"]).cell_size_m
+            if scale != 1.0:  # said, not done silently: the file's metres are not the ones driven
+                print(
+                    f"iqlsim compare: --path {path['label']}: its coordinates scaled {scale:g}x with "
+                    f"{path['world']}'s cells for {name} (--cell-size {args.cell_size}), as the plans' are",
+                    file=sys.stderr,
+                )
             measured = simulate_path(world, path["_points"].waypoints_m * scale, robot.config)
+            measured["path_scaled_by"] = scale
             path.setdefault("physics", {})[name] = measured
     for path in paths:
         del path["_points"]
