@@ -240,10 +240,8 @@ def write_report_files(
         for name, axis in ((REGRET_FIGURE, "episodes"), (REGRET_MOVES_FIGURE, "moves")):
             figure = regret_curves_figure(runs, names, states, algos, axis)
             files.update(figure_files(name, encode_figure(figure)))
-    for (
-        name,
-        picture,
-    ) in pictures.items():  # a rendered snapshot (RGB), a figure's (PNG, SVG), or a file's bytes
+    # A rendered snapshot (RGB), a figure's (PNG, SVG), or a file's bytes.
+    for name, picture in pictures.items():
         if isinstance(picture, bytes):
             files[name] = picture
             continue
@@ -383,6 +381,9 @@ def _simulate(runs, worlds, states, algos, protocols, robots, paths, args):
     pictures = {}
     lines = ["## Snapshots", ""]
     several = len(protocols) > 1
+    drawing = CountProgress(
+        "iqlsim compare", "drawing the snapshots and driven paths", None, "pictures", args.quiet
+    )
     for robot in robots:
         name = robot.config.robot
         mine_robot = for_robot(runs, name)
@@ -396,6 +397,7 @@ def _simulate(runs, worlds, states, algos, protocols, robots, paths, args):
                     picture = f"driven_paths_{tag}{world.name}_{state}.png"
                     title = driven_paths_title(world.name, state, name, protocol if several else None)
                     pictures[picture] = encode_figure(driven_paths_figure(drives_on, group, title))
+                    drawing.update()
                     lines += [f"![{title}]({picture})", ""]
                     for algo in [*algos, *REFERENCES]:
                         theirs = [r for r in group if r["algo"] == algo]
@@ -403,7 +405,9 @@ def _simulate(runs, worlds, states, algos, protocols, robots, paths, args):
                             continue
                         picture = f"snapshot_{tag}{world.name}_{state}_{algo}.png"
                         pictures[picture] = median_run_snapshot(drives_on, theirs, robot.config)
+                        drawing.update()
                         lines += [f"![{snapshot_alt(algo, name, world.name, state)}]({picture})", ""]
+    drawing.close()
     entries = [robot.entry for robot in robots]
     return [*physics_sections(runs, protocols, entries, paths), "\n".join(lines)], pictures
 

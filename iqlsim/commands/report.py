@@ -123,11 +123,13 @@ def _pictures(runs, worlds, states, algos, protocols, robots, out: Path, source:
     third value counts those found in neither."""
     from iqlsim.io import encode_figure
     from iqlsim.physics import driven_paths_figure, driven_paths_title, for_robot, picture_tag, snapshot_alt
+    from iqlsim.progress import CountProgress
     from iqlsim.records import protocol_of
 
     lines = ["## Snapshots", ""]
     pictures: dict[str, tuple[bytes, bytes] | bytes] = {}
     missing = 0
+    drawing = CountProgress("iqlsim report", "drawing the driven paths", None, "figures")
     several = len(protocols) > 1
     for robot in robots:
         name = robot["name"]
@@ -148,6 +150,7 @@ def _pictures(runs, worlds, states, algos, protocols, robots, out: Path, source:
                     drawn_on = _drive_world(group[0], robot)
                     if drawn_on is not None:
                         pictures[picture] = encode_figure(driven_paths_figure(drawn_on, group, title))
+                        drawing.update()
                     if picture in pictures or (out / picture).is_file():
                         lines += [f"![{title}]({picture})", ""]
                     for algo in [*algos, *REFERENCES]:
@@ -159,6 +162,7 @@ def _pictures(runs, worlds, states, algos, protocols, robots, out: Path, source:
                         if found:
                             pictures[snapshot] = found
                         lines += [f"![{snapshot_alt(algo, name, world, state)}]({snapshot})", ""]
+    drawing.close()
     return ("\n".join(lines) if len(lines) > 2 else ""), pictures, missing
 
 
