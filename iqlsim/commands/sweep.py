@@ -179,7 +179,7 @@ def _command(args: argparse.Namespace) -> str:
 def _sweep(args: argparse.Namespace, out: Path, store: RunStore, tasks) -> int:
     from tqdm import tqdm
 
-    from iqlsim.progress import progress_mode
+    from iqlsim.progress import LINE_INTERVAL_S, progress_mode
     from iqlsim.sweep import engine
 
     wanted = {"pending", "failed"} if args.retry_failed else {"pending"}
@@ -206,7 +206,7 @@ def _sweep(args: argparse.Namespace, out: Path, store: RunStore, tasks) -> int:
             failed += not outcome.ok
         bar.update()
         bar.set_postfix(failed=failed, left=len(tasks) - done, refresh=False)
-        if mode == "lines" and (time.monotonic() - last_line > 10 or done == len(tasks)):
+        if mode == "lines" and (time.monotonic() - last_line >= LINE_INTERVAL_S or done == len(tasks)):
             last_line = time.monotonic()
             ran, elapsed = done - (len(tasks) - len(todo)), time.monotonic() - started
             rate = ran / elapsed if elapsed > 0 else 0.0
