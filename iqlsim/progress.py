@@ -11,13 +11,15 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from tqdm import tqdm
 
 from iqlsim.planner.config import REFERENCES
 from iqlsim.planner.protocols import parse_protocol
-from iqlsim.planner.train import TrainProgress, TrainResult
+
+if TYPE_CHECKING:  # the trainer (and numba with it) is not needed to show progress: simulate has none
+    from iqlsim.planner.train import TrainProgress, TrainResult
 
 #: Seconds between two plain progress lines (stderr not a terminal).
 LINE_INTERVAL_S = 5.0

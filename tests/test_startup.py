@@ -98,3 +98,22 @@ def test_precompile_fills_numbas_cache_so_that_the_first_plan_compiles_nothing(t
     )
     assert again.returncode == 0, again.stderr
     assert again.stdout.split()[-1] == "0"  # every kernel loaded from the cache, none compiled
+
+
+@pytest.mark.physics
+def test_simulating_a_plan_loads_no_numba(tmp_path):
+    # Nothing is trained: the trainer's compiled kernels (and numba's import) are not simulate's cost.
+    from iqlsim.cli import main
+
+    assert (
+        main(["plan", "--world", "two_walls", "--algo", "shortest", "--quiet", "--out", str(tmp_path / "p")])
+        == 0
+    )
+    code = (
+        "import sys\nfrom iqlsim.cli import main\n"
+        f"code = main(['simulate', '--world', 'two_walls', '--plan', {str(tmp_path / 'p' / 'plan.json')!r}, "
+        f"'--out', {str(tmp_path / 's')!r}, '--quiet'])\n"
+        "print(code, 'numba' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.stdout.split()[-2:] == ["0", "False"], done.stderr[-2000:]
