@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.controller import PDFollower, advance_waypoint, path_left_m, suffix_lengths_m
+from iqlsim.sim.path_file import path_ends_at_goal
 from iqlsim.sim.stepper import Measurement, Stepper
 from iqlsim.worlds import World, parse_world, resolve_world
 
@@ -221,8 +222,8 @@ class DiffDriveEnv(gymnasium.Env):
                 f"waypoint {index} at {tuple(self.waypoints_m[index].tolist())} m lies outside the world "
                 f"{self.world.name}, which spans (0, 0) to {tuple(extent_m.tolist())} m"
             )
-        goal_m = np.array(self.world.cell_centre_m(*self.world.goal))
-        self.plan_reaches_goal = bool(np.allclose(self.waypoints_m[-1], goal_m, atol=1e-9))
+        # One rule for the env and the simulator: the path's last point lies in the goal cell.
+        self.plan_reaches_goal = path_ends_at_goal(self.world, self.waypoints_m)
         self._suffix_m = suffix_lengths_m(self.waypoints_m)
         self.time_limit_s = self.config.time_limit_for(float(self._suffix_m[0]))
         if render_mode == "human":

@@ -136,31 +136,72 @@ def count_onsets(flags: np.ndarray) -> int:
     return int(flags[0]) + int(np.sum(flags[1:] & ~flags[:-1]))
 
 
-POLYLINE_CHUNK_POINTS = 4096
-"""Points per block in :func:`distance_to_polyline_m`, so long traces on long plans stay small
-in memory (a block is POLYLINE_CHUNK_POINTS x segments x 2 floats)."""
+POLYLINE_CHUNK_POINTS = 64
+"""Points per block in :func:`distance_to_polyline_m`."""
+POLYLINE_CHUNK_SEGMENTS = 256
+"""Segments per block in :func:`distance_to_polyline_m`. A block against a block is at most
+64 x 256 point-segment pairs (about 2 MB of temporaries), so the working set is the polyline's
+segments and their boxes (about 40 bytes a pose: 38 MiB for a million) and a few MB, whatever
+the trace's length: never a samples x poses array (50,000 poses once took 4.2 GB)."""
+
+
+def _box_gap_m(points: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """(P, B): each point's distance to each axis-aligned box (0 inside it)."""
+    gap = np.maximum(np.maximum(low[None] - points[:, None], points[:, None] - high[None]), 0.0)
+    return np.hypot(gap[..., 0], gap[..., 1])
+
+
+def _segment_distances_m(
+    points: np.ndarray, start: np.ndarray, seg: np.ndarray, seg_len2: np.ndarray
+) -> np.ndarray:
+    """(P, S): each point's distance to each segment (the nearest point of it)."""
+    rel = points[:, None, :] - start[None, :, :]
+    along = np.clip(np.sum(rel * seg[None], axis=2) / seg_len2[None], 0.0, 1.0)
+    nearest = start[None] + along[..., None] * seg[None]
+    return np.hypot(*(points[:, None, :] - nearest).transpose(2, 0, 1))
 
 
 def distance_to_polyline_m(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
-    """For each point (N, 2), the distance to the nearest point of the polyline (M, 2)."""
+    """For each point (N, 2), the distance to the nearest point of the polyline (M, 2).
+
+    In bounded memory whatever N and M: blocks of points against blocks of segments, the
+    segment blocks nearest a point block first (by their bounding boxes), each against the
+    points its box is not farther from than the nearest segment found for them so far. Every distance that is computed is computed as one point against one segment, and
+    a skipped segment cannot be the nearest (with a margin above rounding), so the result is
+    the minimum over all segments, bit for bit.
+    """
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     polyline = np.asarray(polyline, dtype=float).reshape(-1, 2)
     if len(polyline) == 1:
         return np.hypot(*(points - polyline[0]).T)
-    if len(points) > POLYLINE_CHUNK_POINTS:
-        return np.concatenate(
-            [
-                distance_to_polyline_m(points[i : i + POLYLINE_CHUNK_POINTS], polyline)
-                for i in range(0, len(points), POLYLINE_CHUNK_POINTS)
-            ]
-        )
     start, end = polyline[:-1], polyline[1:]
     seg = end - start
     seg_len2 = np.maximum(np.sum(seg * seg, axis=1), 1e-300)
-    rel = points[:, None, :] - start[None, :, :]
-    along = np.clip(np.sum(rel * seg[None], axis=2) / seg_len2[None], 0.0, 1.0)
-    nearest = start[None] + along[..., None] * seg[None]
-    return np.min(np.hypot(*(points[:, None, :] - nearest).transpose(2, 0, 1)), axis=1)
+    edges = np.arange(0, len(seg), POLYLINE_CHUNK_SEGMENTS)
+    low = np.minimum.reduceat(np.minimum(start, end), edges, axis=0)
+    high = np.maximum.reduceat(np.maximum(start, end), edges, axis=0)
+    # A box's distance and a segment's, computed in floats, may each be a few units in the last
+    # place of the coordinates off: a block is skipped only when its box is farther than this.
+    scale = max(float(np.max(np.abs(polyline), initial=0.0)), float(np.max(np.abs(points), initial=0.0)))
+    margin = 1e-9 + 1e-12 * scale
+    result = np.empty(len(points))
+    for i in range(0, len(points), POLYLINE_CHUNK_POINTS):
+        block = points[i : i + POLYLINE_CHUNK_POINTS]
+        gaps = _box_gap_m(block, low, high)
+        nearest_first = np.argsort(gaps.min(axis=0), kind="stable")
+        best = np.full(len(block), np.inf)
+        for b in nearest_first:
+            near = gaps[:, b] <= best + margin
+            if not near.any():
+                if gaps[:, b].min() > best.max() + margin:
+                    break  # (the boxes after it are farther still, from every point)
+                continue
+            lo = int(edges[b])
+            hi = lo + POLYLINE_CHUNK_SEGMENTS
+            distances = _segment_distances_m(block[near], start[lo:hi], seg[lo:hi], seg_len2[lo:hi])
+            best[near] = np.minimum(best[near], distances.min(axis=1))
+        result[i : i + POLYLINE_CHUNK_POINTS] = best
+    return result
 
 
 def cross_track_m(t: np.ndarray, points: np.ndarray, polyline: np.ndarray) -> tuple[float, float]:

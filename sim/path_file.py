@@ -126,6 +126,7 @@ def _read_csv(text: str, source: str) -> tuple[list[tuple[float, float]], str | 
     start = 1 if not _is_float(names[0]) else 0
     x_col, y_col = (names.index("x"), names.index("y")) if start and {"x", "y"} <= set(names) else (0, 1)
     frame_col = names.index("frame_id") if start and "frame_id" in names else None
+    yaw_col = names.index("yaw") if start and "yaw" in names else None
     points, frames = [], set()
     for number, row in enumerate(rows if start else itertools.chain([first], rows), start=start + 1):
         if len(points) == MAX_POSES:
@@ -142,6 +143,8 @@ def _read_csv(text: str, source: str) -> tuple[list[tuple[float, float]], str | 
             ) from None
         if not (math.isfinite(x) and math.isfinite(y)):
             raise SimError(f"{where}: x and y must be finite numbers")
+        if yaw_col is not None and yaw_col < len(row) and row[yaw_col].strip():
+            _check_yaw(row[yaw_col], where)
         points.append((x, y))
         if frame_col is not None and frame_col < len(row):
             frames.add(row[frame_col].strip())
@@ -150,6 +153,44 @@ def _read_csv(text: str, source: str) -> tuple[list[tuple[float, float]], str | 
             f"{source}: the rows name several frames ({', '.join(sorted(frames))}): give one path in one frame"
         )
     return points, next(iter(frames), None)
+
+
+QUATERNION_FIX = (
+    "give the heading as a quaternion about z, x 0, y 0, z sin(yaw/2), w cos(yaw/2), as 'iqlsim path export' "
+    "writes it, or leave orientation out: only the positions are driven"
+)
+
+
+def _check_yaw(text: str, where: str) -> None:
+    """A CSV's ``yaw`` (radians), when given, is a finite number: a NaN heading is a broken
+    pose, not one to drive past silently (only x and y are driven)."""
+    try:
+        yaw = float(text)
+    except ValueError:
+        yaw = math.nan
+    if not math.isfinite(yaw):
+        raise SimError(
+            f"{where}: yaw {shown(text.strip(), 24)} is not a finite number (give the heading in radians, or leave "
+            "the yaw column out: only x and y are driven)"
+        )
+
+
+def _check_orientation(pose: dict, where: str) -> None:
+    """A pose's ``orientation``, when given, is a quaternion of finite numbers."""
+    if "orientation" not in pose:
+        return
+    orientation = pose["orientation"]
+    if not isinstance(orientation, dict):
+        raise SimError(
+            f"{where}.pose.orientation must be a quaternion {{x, y, z, w}}, got {shown(orientation, 40)} "
+            f"({QUATERNION_FIX})"
+        )
+    for axis in ("x", "y", "z", "w"):
+        value = orientation.get(axis, 0.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise SimError(
+                f"{where}.pose.orientation.{axis} is {shown(value, 24)}, not a finite number ({QUATERNION_FIX})"
+            )
 
 
 def _is_float(text: str) -> bool:
@@ -193,6 +234,7 @@ def _read_nav_path(text: str, source: str) -> tuple[list[tuple[float, float]], s
             raise SimError(
                 f"{where} has no pose.position.x and .y (a geometry_msgs/PoseStamped has them)"
             ) from None
+        _check_orientation(item["pose"], where)
         pose_frame = (
             (item.get("header") or {}).get("frame_id") if isinstance(item.get("header"), dict) else None
         )
@@ -201,6 +243,19 @@ def _read_nav_path(text: str, source: str) -> tuple[list[tuple[float, float]], s
                 f"{where} is in frame '{pose_frame}', the path in '{frame_id}': give one path in one frame"
             )
     return points, frame_id
+
+
+def path_ends_at_goal(world: World, waypoints_m: np.ndarray) -> bool:
+    """Whether a path (metres, the grid's frame) ends at the world's goal: its last point lies in
+    the goal cell. The goal is a cell, as a planner's is; a path from another planner may end
+    anywhere in it, and one route sampled at other spacings ends at different points of it (at
+    50,000 poses, a sampler that leaves out the end stops 0.2 mm short of the centre), so the
+    verdict does not hang on the last point being the centre to the nanometre. A grid plan ends
+    on a cell's centre, which is in that cell. (DiffDrive-v0, and so ``sim.runner.simulate``, judges its
+    runs by it; the path file is its home so that any part of ``sim`` can ask it.)"""
+    x_m, y_m = (float(v) for v in np.asarray(waypoints_m, dtype=float).reshape(-1, 2)[-1])
+    cell = (math.floor(x_m / world.cell_size_m), math.floor(y_m / world.cell_size_m))
+    return cell == tuple(world.goal)
 
 
 def read_path(path: str | Path, world: World) -> DrivenPath:

@@ -15,7 +15,7 @@ import numpy as np
 
 from iqlsim.sim.errors import SimError
 from iqlsim.worlds import World
-from iqlsim.worlds.frames import GRID, world_frame
+from iqlsim.worlds.frames import GRID, Frame, world_frame
 from iqlsim.worlds.inputs import InputError, load_json, read_bytes, shown
 
 _REQUIRED = {
@@ -65,6 +65,36 @@ def _type_name(kind: type) -> str:
     return {str: "a string", int: "an integer", bool: "true or false", list: "a list"}[kind]
 
 
+def _pose_text(pose) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in pose) + "]"
+
+
+def _frame_difference(recorded: object, frame: Frame, world_name: str) -> str | None:
+    """What differs between a plan's recorded ``frame`` and its world's, in a few words (None
+    if nothing): the frame's name, or where the grid's corner lies in it."""
+    if not isinstance(recorded, dict):
+        return (
+            f"the plan's 'frame' must be an object with frame_id and grid_origin, got {shown(recorded, 40)}"
+        )
+    frame_id = recorded.get("frame_id")
+    if frame_id != frame.frame_id:
+        return f"the plan is in frame {shown(frame_id, 40)}, world '{world_name}' in '{frame.frame_id}'"
+    origin = recorded.get("grid_origin")
+    if not (
+        isinstance(origin, list)
+        and len(origin) == 3
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in origin)
+    ):
+        return f"the plan's frame has grid_origin {shown(origin, 40)}, not [x, y, yaw] numbers"
+    expected = (frame.x_m, frame.y_m, frame.yaw_rad)
+    if not max(abs(a - b) for a, b in zip(origin, expected)) <= CENTRE_TOLERANCE_M:
+        return (
+            f"the plan puts the grid's corner at {_pose_text(origin)} in frame '{frame.frame_id}', world "
+            f"'{world_name}' at {_pose_text(expected)}"
+        )
+    return None
+
+
 def plan_from_dict(data: object, world: World, source: str, sha256: str | None = None) -> Plan:
     """Check a plan object against ``world``; ``source`` names it in error messages."""
     again = "write it again with 'iqlsim plan'"
@@ -85,21 +115,9 @@ def plan_from_dict(data: object, world: World, source: str, sha256: str | None =
         )
     frame = world_frame(world)
     recorded = data.get("frame", {"frame_id": GRID, "grid_origin": [0.0, 0.0, 0.0]})  # (older plans: grid)
-    origin = recorded.get("grid_origin") if isinstance(recorded, dict) else None
-    if not (
-        isinstance(recorded, dict)
-        and recorded.get("frame_id") == frame.frame_id
-        and isinstance(origin, list)
-        and len(origin) == 3
-        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in origin)
-        and max(abs(a - b) for a, b in zip(origin, (frame.x_m, frame.y_m, frame.yaw_rad)))
-        <= CENTRE_TOLERANCE_M
-    ):
-        raise SimError(
-            f"{source}: the plan's coordinates are in frame {shown(recorded, 120)}, but world "
-            f"'{world.name}' is in frame '{frame.frame_id}' with its grid's corner at "
-            f"{[frame.x_m, frame.y_m, frame.yaw_rad]} (plan again on this world)"
-        )
+    difference = _frame_difference(recorded, frame, world.name)
+    if difference is not None:
+        raise SimError(f"{source}: {difference} (plan again on this world)")
     cells = data["waypoints"]
     centres = data["waypoints_m"]
     if len(cells) < 2:

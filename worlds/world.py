@@ -24,6 +24,9 @@ from iqlsim.worlds.limits import CELL_SIZE_RANGE_M, DEFAULT_CELL_SIZE_M, MAX_SID
 OBSTACLE, FREE, START, GOAL = "#", ".", "S", "G"
 GRID_CHARS = OBSTACLE + FREE + START + GOAL
 KNOWN_KEYS = ("name", "description", "cell_size", "grid", "start", "goal", "metadata")
+UNKNOWN_KEYS_SHOWN = 5
+"""Unknown keys listed one by one; past them one line counts the rest (a file of another kind,
+a sweep or robot file, given by mistake, would otherwise be echoed key by key)."""
 MAX_WORLD_BYTES = 1 << 20
 """Largest world file read: a 256x256 grid is 66 KiB, so a larger file is refused by its size
 before it is parsed."""
@@ -222,18 +225,37 @@ class _Parser:
             )
             raise WorldError(self.path, self.problems)
         nodes: dict[str, yaml.Node] = {}
+        unknown: list[yaml.Node] = []
+        summary_at = None  # where in ``problems`` the first unknown key not listed went
         for key_node, value_node in root.value:
             key = key_node.value if isinstance(key_node, yaml.ScalarNode) else None
             if key not in KNOWN_KEYS:
-                line, col = _mark(key_node)
-                self.add(
-                    line, col, f"unknown key {shown(key, 40)}", "known keys are " + ", ".join(KNOWN_KEYS)
-                )
+                unknown.append(key_node)
+                if len(unknown) == UNKNOWN_KEYS_SHOWN + 1:
+                    summary_at = len(self.problems)
+                if len(unknown) <= UNKNOWN_KEYS_SHOWN + 1:
+                    line, col = _mark(key_node)
+                    self.add(
+                        line, col, f"unknown key {shown(key, 40)}", "known keys are " + ", ".join(KNOWN_KEYS)
+                    )
             elif key in nodes:
                 line, col = _mark(key_node)
                 self.add(line, col, f"duplicate key {shown(key, 40)}", "give each key once")
             else:
                 nodes[key] = value_node
+        if len(unknown) > UNKNOWN_KEYS_SHOWN + 1:
+            # A file of another kind (a sweep file, a robot file) would otherwise be echoed key by
+            # key: past the first few, one line counts the rest (in place of the first of them).
+            line, col = _mark(unknown[UNKNOWN_KEYS_SHOWN])
+            last, _ = _mark(unknown[-1])
+            self.problems[summary_at] = Problem(
+                line,
+                col,
+                f"and {len(unknown) - UNKNOWN_KEYS_SHOWN:,} more unknown keys"
+                + (f" to line {last}" if last is not None else "")
+                + ", not listed",
+                "is this a world file? Its keys are " + ", ".join(KNOWN_KEYS),
+            )
         # Only the known keys go on, each with the node every check below reports the place of
         # (the unknown ones, '<<' among them, were reported above: the loader has no merge keys).
         # A known key's text tagged to another type ('!!binary name:') has no value of that
