@@ -6,12 +6,14 @@ its workers with :func:`worker_signals`: a worker leaves Ctrl-C and SIGTERM to t
 killed outright (Linux's PR_SET_PDEATHSIG, else a thread watching the parent), so a worker never
 runs on as an orphan holding the caller's pipes.
 
-:func:`map_in_workers` runs a pure function over items in such a pool. A worker that dies
-(``kill -9``, the out-of-memory killer, a crash in native code) breaks the pool; the items that
-were in flight are run again, each alone in a pool of its own, so that a death counts only
-against the item that was alone when it happened (the sweep engine's rule, iqlsim.sweep.engine).
-An item whose worker dies ``MAX_DEATHS`` times running alone raises :class:`WorkerLost`, or,
-given ``on_lost``, gets ``on_lost(index)`` as its result (a record that it was lost).
+:func:`run_in_workers` is the one loop that runs a pure function over items in such a pool, for
+``compare`` (through :func:`map_in_workers`) and for the sweep (``iqlsim.sweep.engine``). A
+worker that dies (``kill -9``, the out-of-memory killer, a crash in native code) breaks the pool;
+what finished is kept, and the items that were in flight become suspects: each is run again
+alone, in a pool of its own, so that a death counts only against the item that was alone when it
+happened, and an item that did nothing wrong is not given up for dying beside one that kills its
+worker. An item whose worker died :data:`MAX_DEATHS` times running alone is given up. Each
+item's attempts are counted: every time it was sent to a worker.
 """
 
 from __future__ import annotations
@@ -30,7 +32,11 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 MAX_DEATHS = 2
-"""An item is given up after its worker died this many times with nothing else running."""
+"""An item is given up when its worker died this many times running it alone. The first death,
+in the shared pool, counts against no one, so an item that always kills its worker is given up
+at its third attempt. Two, because runs are deterministic: one that killed its worker twice by
+itself does so again; each retry holds the whole pool to one worker; and a sweep's given-up run
+is run again by ``--resume --retry-failed`` (docs/sweeps.md, docs/planner.md)."""
 EXIT_WORKER_LOST = 1
 """Exit code of a command that gave up an item whose worker kept dying (docs/planner.md)."""
 _PR_SET_PDEATHSIG = 1
@@ -103,29 +109,24 @@ def shutdown(pool: ProcessPoolExecutor) -> None:
             process.kill()
 
 
-def map_in_workers(
+def run_in_workers(
     function: Callable[[T], R],
     items: Sequence[T],
     jobs: int,
-    on_result: Callable[[int, R], None] | None = None,
-    on_lost: Callable[[int], R] | None = None,
-) -> list[R]:
-    """``[function(item) for item in items]`` in at most ``jobs`` worker processes, each
-    result passed to ``on_result(index, result)`` here as it arrives (in any order). A worker
-    that dies loses nothing: what finished is kept and what was in flight runs again (see the
-    module). ``function`` must be a pure function of its picklable item; an exception it raises
-    is raised here. An item given up (:data:`MAX_DEATHS`) raises :class:`WorkerLost`, unless
-    ``on_lost(index)`` gives its result instead."""
-    results: dict[int, R] = {}
+    on_result: Callable[[int, R, int], None],
+    on_lost: Callable[[int, int, int], None],
+) -> None:
+    """Run ``function(item)`` for every item in at most ``jobs`` worker processes and pass each
+    result here, as it arrives (in any order), to ``on_result(index, result, attempts)``. An item
+    given up (its worker died :data:`MAX_DEATHS` times running alone, see the module) goes to
+    ``on_lost(index, deaths, attempts)`` instead, which may raise to stop the loop. ``attempts``
+    counts every time the item was sent to a worker: 1 unless a worker died while it was in
+    flight. ``function`` must be a pure function of its picklable item; an exception it raises is
+    raised here."""
     queue = list(reversed(range(len(items))))  # popped from the end: in order
     suspects: list[int] = []
+    attempts: dict[int, int] = {}
     deaths: dict[int, int] = {}
-
-    def done(index: int, result: R) -> None:
-        results[index] = result
-        if on_result is not None:
-            on_result(index, result)
-
     while queue or suspects:
         alone = bool(suspects)
         width = 1 if alone else max(1, min(jobs, len(queue)))
@@ -135,28 +136,54 @@ def map_in_workers(
         try:
             while source or running:
                 while source and len(running) < width:
-                    future = pool.submit(function, items[source[-1]])  # raises if the pool broke
-                    running[future] = source.pop()
+                    future = pool.submit(function, items[source[-1]])  # raises if the pool broke: kept
+                    index = source.pop()
+                    attempts[index] = attempts.get(index, 0) + 1
+                    running[future] = index
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
                 for future in finished:
-                    result = future.result()  # BrokenProcessPool: handled below
-                    done(running.pop(future), result)
+                    result = future.result()  # BrokenProcessPool: handled below, the item still running
+                    index = running.pop(future)
+                    on_result(index, result, attempts[index])
                 if alone and not running:
                     break  # one suspect done: the next gets a pool of its own
         except BrokenProcessPool:
             for future, index in running.items():
                 if future.done() and not future.cancelled() and future.exception() is None:
-                    done(index, future.result())  # it finished before the pool broke
+                    on_result(index, future.result(), attempts[index])  # it finished before the break
                 elif not alone:
                     suspects.insert(0, index)
                 else:
                     deaths[index] = deaths.get(index, 0) + 1
                     if deaths[index] < MAX_DEATHS:
-                        suspects.append(index)
-                    elif on_lost is not None:
-                        done(index, on_lost(index))
+                        suspects.append(index)  # popped next: it runs again alone at once
                     else:
-                        raise WorkerLost(index, deaths[index], len(results), len(items)) from None
+                        on_lost(index, deaths[index], attempts[index])
         finally:
             shutdown(pool)
+
+
+def map_in_workers(
+    function: Callable[[T], R],
+    items: Sequence[T],
+    jobs: int,
+    on_result: Callable[[int, R], None] | None = None,
+    on_lost: Callable[[int], R] | None = None,
+) -> list[R]:
+    """``[function(item) for item in items]`` by :func:`run_in_workers`, each result also passed
+    to ``on_result(index, result)`` here as it arrives (in any order). An item given up raises
+    :class:`WorkerLost`, unless ``on_lost(index)`` gives its result instead."""
+    results: dict[int, R] = {}
+
+    def done(index: int, result: R, attempts: int = 1) -> None:  # attempts: not kept
+        results[index] = result
+        if on_result is not None:
+            on_result(index, result)
+
+    def lost(index: int, deaths: int, attempts: int) -> None:
+        if on_lost is None:
+            raise WorkerLost(index, deaths, len(results), len(items)) from None
+        done(index, on_lost(index))
+
+    run_in_workers(function, items, jobs, done, lost)
     return [results[index] for index in range(len(items))]

@@ -4,6 +4,7 @@ LocalCluster on 127.0.0.1) and the report."""
 from __future__ import annotations
 
 import collections
+import contextlib
 import functools
 import json
 import os
@@ -18,10 +19,12 @@ import psutil
 import pytest
 
 from iqlsim.cli import main
+from iqlsim.core import workers
 from iqlsim.errors import UsageError
 from iqlsim.sweep import engine
-from iqlsim.sweep.spec import expand, load_spec
+from iqlsim.sweep.spec import expand
 from iqlsim.sweep.store import RunStore
+from iqlsim.sweep.sweep_file import load_spec
 
 ROOT = Path(__file__).parents[1]
 ARENA = ROOT / "tests" / "fixtures" / "maps" / "movingai" / "arena.map"
@@ -249,6 +252,60 @@ def test_a_lost_workers_run_is_retried_elsewhere_and_stored_once(tmp_path, where
     if where == "dask":  # one more for each worker lost holding it (running it, or next in line)
         assert losses.total() >= 2
         assert attempts == {key: 1 + losses[f"iqlsim-run-{key}"] for key in attempts}, (rows, losses)
+
+
+def test_a_dying_scheduler_ends_the_sweep_in_one_line_keeping_what_finished(tmp_path):
+    """Issue 21, class 8: distributed logs the client's failed reconnects with their tracebacks (35
+    lines on stderr) when the scheduler dies; the sweep's own line is all that should be there."""
+    spec = _spec(tmp_path, WITH_PHYSICS.replace("seeds: 2", "seeds: 8"))  # physics: a second or so a run
+    out, address_file = tmp_path / "out", tmp_path / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    started: list[subprocess.Popen] = []
+    try:
+        scheduler_args = ["--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file"]
+        scheduler = subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_scheduler", *scheduler_args, str(address_file)],
+            **quiet,
+        )
+        started.append(scheduler)
+        deadline = time.monotonic() + 60
+        while (
+            not (address_file.exists() and address_file.read_text().strip()) and time.monotonic() < deadline
+        ):
+            time.sleep(0.1)
+        address = json.loads(address_file.read_text())["address"]
+        worker_args = [
+            "--scheduler-file",
+            str(address_file),
+            "--nworkers",
+            "1",
+            "--nthreads",
+            "1",
+            "--no-dashboard",
+        ]
+        started.append(
+            subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", *worker_args], **quiet)
+        )
+        command = [sys.executable, "-m", "iqlsim", "sweep", str(spec), "--out", str(out), "--quiet"]
+        sweep = subprocess.Popen(
+            [*command, "--scheduler", address], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        )
+        started.append(sweep)
+        _wait_for_complete(out / "runs.sqlite", 2, sweep)
+        scheduler.kill()  # mid-sweep: runs are still pending
+        _, err = sweep.communicate(timeout=120)
+    finally:
+        for process in reversed(started):  # (after a failure too: a test leaves no orphans)
+            with contextlib.suppress(psutil.NoSuchProcess):
+                for child in psutil.Process(process.pid).children(recursive=True):
+                    child.kill()
+            process.kill()
+            process.wait()
+    assert sweep.returncode == 2, err
+    assert err.count("\n") == 1 and err.startswith("iqlsim sweep: error: the Dask cluster lost run "), err
+    assert err.rstrip().endswith("what finished is stored, '--resume' continues"), err
+    states = [state for _, state, _, _ in _rows(out)]
+    assert states.count("complete") >= 2 and "pending" in states and set(states) <= {"complete", "pending"}
 
 
 def _with_client(monkeypatch, before):
@@ -511,7 +568,11 @@ def test_a_run_that_always_kills_its_worker_fails_alone(tmp_path):
     engine.run_in_pool(tasks, _on_outcome(store), 2, functools.partial(sweep_faults.die_always, 0))
     failures = store.failures()
     assert [f["label"].split(" on ")[0] for f in failures] == ["iql seed 0"], failures
-    assert "WorkerDied" in failures[0]["error"] and failures[0]["attempts"] == 4  # once in company, 3 alone
+    # Once in company (a death no one is blamed for), then MAX_DEATHS alone: 3 attempts since the pool
+    # and compare share one retry loop and one limit (core/workers.py); 4 when the sweep's was 3.
+    assert engine.run_in_workers is workers.run_in_workers
+    assert "WorkerDied" in failures[0]["error"] and f"died {workers.MAX_DEATHS} times" in failures[0]["error"]
+    assert failures[0]["attempts"] == 1 + workers.MAX_DEATHS == 3
     assert store.counts()["complete"] == len(tasks) - 1  # its partners in flight were not blamed
 
 

@@ -5,10 +5,11 @@ process as each run comes back, in whatever order they finish; the run store com
 Results do not depend on the engine, the number of workers or the order (each run is a pure
 function of its task, :mod:`iqlsim.sweep.task`).
 
-* **pool** (``--jobs N``): a ``ProcessPoolExecutor`` with at most N runs in flight. A worker
-  that dies (killed, out of memory, a crash in native code) breaks the pool: the runs that were
-  in flight are tried again in a new pool, and a run whose worker died ``MAX_ATTEMPTS`` times is
-  recorded as failed.
+* **pool** (``--jobs N``): at most N runs in flight in the worker pool of
+  :func:`iqlsim.core.workers.run_in_workers`, the one retry loop of every pool: a worker that
+  dies (killed, out of memory, a crash in native code) breaks the pool, the runs that were in
+  flight are run again, each alone, and a run whose worker died
+  :data:`~iqlsim.core.workers.MAX_DEATHS` times running alone is recorded as failed.
 * **dask** (``--scheduler ADDRESS`` or ``--scheduler local --workers N``): ``client.submit`` of
   :func:`~iqlsim.sweep.task.attempt` with a key derived from the run's definition, consumed with
   ``as_completed``; the scheduler moves a lost worker's runs to another, and when more than
@@ -22,34 +23,31 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import functools
 import importlib.metadata
 import json
 import logging
 import shlex
 import urllib.parse
 from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from iqlsim.core.workers import shutdown as _shutdown  # one mechanism for every pool (iqlsim.core.workers)
-from iqlsim.core.workers import worker_signals as _worker_signals
+from iqlsim.core.workers import run_in_workers  # the one retry loop of every pool
 from iqlsim.errors import UsageError
 from iqlsim.sweep.spec import RunTask
 from iqlsim.sweep.task import Outcome, attempt, run_task, software
 
-MAX_ATTEMPTS = 3
 LOCAL = "local"
 _EVENTS = "all"  # the Dask scheduler's topic of workers arriving and leaving
 OnOutcome = Callable[[RunTask, Outcome, int], None]
 Runner = Callable[[RunTask], dict[str, Any]]
 
 
-def _died(task: RunTask, attempts: int, why: str) -> Outcome:
+def _died(task: RunTask, deaths: int, why: str) -> Outcome:
     return Outcome(
         task.key,
         None,
-        f"WorkerDied: the worker running it died {attempts} times ({why}); the run was given up",
+        f"WorkerDied: the worker running it died {deaths} times ({why}); the run was given up",
         0.0,
         "",
     )
@@ -61,53 +59,19 @@ def run_here(tasks: list[RunTask], on_outcome: OnOutcome, runner: Runner = run_t
 
 
 def run_in_pool(tasks: list[RunTask], on_outcome: OnOutcome, jobs: int, runner: Runner = run_task) -> None:
-    """At most ``jobs`` runs in flight. When a worker dies the pool breaks and the runs in
-    flight become suspects: each is run again alone, so that a death is counted only against
-    the run that was alone when it happened, and a run that did nothing wrong is not failed
-    for dying beside one that kills its worker."""
-    queue = list(reversed(tasks))
-    suspects: list[RunTask] = []
-    executions: dict[str, int] = {}
-    deaths: dict[str, int] = {}
-    while queue or suspects:
-        alone = bool(suspects)
-        width = 1 if alone else jobs
-        source = suspects if alone else queue
-        pool = ProcessPoolExecutor(max_workers=width, initializer=_worker_signals)
-        running: dict[Any, RunTask] = {}
-        try:
-            while source or running:
-                while source and len(running) < width:
-                    future = pool.submit(
-                        attempt, source[-1], runner
-                    )  # raises if the pool broke: keep the task
-                    task = source.pop()
-                    executions[task.key] = executions.get(task.key, 0) + 1
-                    running[future] = task
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for future in done:
-                    task = running[future]
-                    outcome = future.result()  # BrokenProcessPool: handled below, the task still running
-                    del running[future]
-                    on_outcome(task, outcome, executions[task.key])
-                if alone and not running:
-                    break  # one suspect done: the next gets a pool of its own
-        except BrokenProcessPool:
-            for future, task in running.items():
-                if future.done() and not future.cancelled() and future.exception() is None:
-                    on_outcome(task, future.result(), executions[task.key])  # finished before the break
-                    continue
-                if not alone:
-                    suspects.insert(0, task)
-                    continue
-                deaths[task.key] = deaths.get(task.key, 0) + 1
-                if deaths[task.key] >= MAX_ATTEMPTS:
-                    why = "killed, out of memory or crashed, each time running alone"
-                    on_outcome(task, _died(task, deaths[task.key], why), executions[task.key])
-                else:
-                    suspects.append(task)
-        finally:
-            _shutdown(pool)
+    """At most ``jobs`` runs in flight, through :func:`iqlsim.core.workers.run_in_workers`: a run
+    that was in flight when a worker died is run again alone, and one whose worker died
+    :data:`~iqlsim.core.workers.MAX_DEATHS` times running alone is stored as failed. ``attempts``
+    counts every execution."""
+
+    def stored(index: int, outcome: Outcome, attempts: int) -> None:
+        on_outcome(tasks[index], outcome, attempts)
+
+    def given_up(index: int, deaths: int, attempts: int) -> None:
+        why = "killed, out of memory or crashed, each time running alone"
+        on_outcome(tasks[index], _died(tasks[index], deaths, why), attempts)
+
+    run_in_workers(functools.partial(attempt, runner=runner), tasks, jobs, stored, given_up)
 
 
 def dask_available() -> bool:
@@ -135,10 +99,31 @@ def install_hint() -> str:
     return "pip install 'iqlsim[sweep]'"
 
 
+def _drop(record: logging.LogRecord) -> bool:
+    return False
+
+
+@contextlib.contextmanager
+def _distributed_log_off() -> Iterator[None]:
+    """Keep distributed's own log off stderr while the sweep uses the cluster: when the scheduler
+    dies, the client logs its failed reconnects with their tracebacks (30-odd lines), while the
+    sweep says what happened in one line of its own and keeps what finished (:func:`run_on_dask`).
+    distributed logs through the handlers it puts on its ``distributed`` logger."""
+    handlers = list(logging.getLogger("distributed").handlers)
+    for handler in handlers:
+        handler.addFilter(_drop)
+    try:
+        yield
+    finally:
+        for handler in handlers:
+            handler.removeFilter(_drop)
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str, workers: int | None) -> Iterator[Any]:
     """A client of the cluster at ``scheduler`` (``tcp://HOST:PORT``), or of a new
-    ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1 for ``local``."""
+    ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1 for ``local``;
+    distributed's own log stays off stderr while it lives (:func:`_distributed_log_off`)."""
     if not dask_available():
         raise UsageError(
             f"--scheduler needs Dask: install the sweep extra ({install_hint()}), or leave out "
@@ -146,38 +131,44 @@ def dask_client(scheduler: str, workers: int | None) -> Iterator[Any]:
         )
     from distributed import Client, LocalCluster
 
-    if scheduler == LOCAL:
-        cluster = LocalCluster(
-            n_workers=workers or 1,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            # The scheduler serves HTTP (health, and the dashboard if bokeh is installed) even when
-            # asked for no dashboard, on :8787 of every interface: keep it on this machine, any port.
-            dashboard_address="127.0.0.1:0",
-            silence_logs=logging.ERROR,
-        )
+    with _distributed_log_off():
+        if scheduler == LOCAL:
+            cluster = LocalCluster(
+                n_workers=workers or 1,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                # The scheduler serves HTTP (health, and the dashboard if bokeh is installed) even when
+                # asked for no dashboard, on :8787 of every interface: keep it on this machine, any port.
+                dashboard_address="127.0.0.1:0",
+                silence_logs=logging.ERROR,
+            )
+            try:
+                with Client(cluster) as client:
+                    yield client
+            finally:
+                cluster.close()
+            return
+        if workers is not None:
+            raise UsageError(
+                "--workers starts a local cluster: use it with --scheduler local, not with an address"
+            )
         try:
-            with Client(cluster) as client:
-                yield client
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise UsageError(
+                f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({exc}): start one with 'dask "
+                "scheduler' (docs/sweeps.md), or use --scheduler local"
+            ) from None
+        try:
+            yield client
         finally:
-            cluster.close()
-        return
-    if workers is not None:
-        raise UsageError(
-            "--workers starts a local cluster: use it with --scheduler local, not with an address"
-        )
-    try:
-        client = Client(scheduler, timeout="10s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise UsageError(
-            f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({exc}): start one with 'dask "
-            "scheduler' (docs/sweeps.md), or use --scheduler local"
-        ) from None
-    try:
-        yield client
-    finally:
-        client.close()
+            client.close()
+
+
+def _said(exc: BaseException) -> str:
+    """What ``exc`` says, on one line and cut to 200 characters: distributed's messages hold newlines."""
+    return " ".join(str(exc).split())[:200]
 
 
 def _difference(theirs: dict[str, str], ours: dict[str, str]) -> str:
@@ -211,7 +202,7 @@ def check_workers(client: Any, ours: dict[str, str]) -> None:
         answers = client.run(probe, on_error="return")
     except Exception as exc:  # noqa: BLE001 - the cluster's failure, in the user's terms
         raise UsageError(
-            f"the Dask workers could not say which iqlsim they run ({type(exc).__name__}: {str(exc)[:200]}); "
+            f"the Dask workers could not say which iqlsim they run ({type(exc).__name__}: {_said(exc)}); "
             "no run was sent"
         ) from None
     refused = []
@@ -285,7 +276,7 @@ def run_on_dask(
             except Exception as exc:  # noqa: BLE001 - lost to the cluster, not to the run: stop
                 raise UsageError(
                     f"the Dask cluster lost run {task.position} ({task.label}): {type(exc).__name__}: "
-                    f"{str(exc)[:200]}; what finished is stored, '--resume' continues"
+                    f"{_said(exc)}; what finished is stored, '--resume' continues"
                 ) from None
             else:
                 _check_outcome(outcome, ours)
