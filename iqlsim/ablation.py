@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from iqlsim.planner.algorithms import ABLATION, PARTS, algo_label, parts_of
+from iqlsim.planner.algorithms import ABLATION, PARTS, VARIANTS, algo_label, parts_of
 from iqlsim.records import censored, counted, protocol_of, values
 from iqlsim.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, MIN_SAMPLES, mean_sd_text
 
@@ -213,7 +213,7 @@ def ablation_section(
 ) -> list[str]:
     """The report's ablation section (empty unless at least two of the variants ran)."""
     present = {r["algo"] for r in runs}
-    variants = [a for a in ABLATION if a in present and a not in ("cql", "iql")]
+    variants = [a for a in ABLATION if a in present and a in VARIANTS]
     if len(variants) < 2:
         return []
     out = ["## IQL taken apart: which part buys which effect", "", ABLATION_METHOD, ""]

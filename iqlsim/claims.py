@@ -27,6 +27,7 @@ from iqlsim.records import (
     restricted,
     values,
 )
+from iqlsim.roles import BASELINES, BASELINES_TEXT
 from iqlsim.stats import (
     BOOTSTRAP_RESAMPLES,
     BOOTSTRAP_SEED,
@@ -41,9 +42,6 @@ from iqlsim.stats import (
     judge_family,
     mean_sd,
 )
-
-BASELINES = ("cql", "nnql", "sarsa")  # the paper's column order
-TABLE_ORDER = ("cql", "nnql", "sarsa", "iql")
 
 
 @dataclass(frozen=True)
@@ -305,7 +303,7 @@ def claims_table(block: ClaimBlock) -> str:
     """Markdown: one row per claim, one column per baseline (:func:`verdict_cell`), the last
     column against every baseline; then the Conclusion's ratios."""
     if not block.baselines:
-        return "_The claims compare IQL with CQL, NNQL or SARSA; run at least one of them._"
+        return f"_The claims compare IQL with {BASELINES_TEXT}; run at least one of them._"
     if all(t.n_iql == 0 for t in block.tests.values()):
         return "_The claims are IQL's; no IQL run here counts (none converged, or none has a plan)._"
     conjunctions = {source: key for key, _, source in CONJUNCTIONS}
@@ -381,6 +379,30 @@ def claim_blocks(
         for p in protocols
         if (p, w, s) in present
     }
+
+
+def verdict_summary(blocks: dict[tuple[str, str, str], ClaimBlock], baseline: str = "cql") -> str:
+    """Markdown: the grid claims of IQL against ``baseline`` (else the first baseline run), one
+    column per protocol × world × state block: the verdict and the effect."""
+    present = [b for b in BASELINES if any(b in block.baselines for block in blocks.values())]
+    if not blocks or not present:
+        return "_No IQL and baseline runs to compare._"
+    baseline = baseline if baseline in present else present[0]
+    headers = [f"claim (IQL vs {algo_label(baseline)})"]
+    headers += [f"{w} · {s} · `{p}`" for p, w, s in blocks]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    for claim in PAIRWISE_CLAIMS:
+        cells = []
+        for block in blocks.values():
+            test = block.tests.get((claim.key, baseline))
+            if test is None or test.verdict.difference is None:
+                cells.append("untestable")
+                continue
+            diff = test.verdict.difference.mean
+            share = f" ({diff / abs(test.mean_baseline):+.0%})" if test.mean_baseline else ""
+            cells.append(f"**{test.word}** {diff:+,.{claim.digits}f}{share}")
+        lines.append("| " + " | ".join([claim.label, *cells]) + " |")
+    return "\n".join(lines)
 
 
 def _matrix_rows(blocks: dict[tuple[str, str, str], ClaimBlock], algos: Sequence[str]):

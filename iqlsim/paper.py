@@ -22,3 +22,7 @@ PAPER_TABLE_1: dict[str, dict[str, dict[str, float]]] = {
         "iql": {"episodes": 124.4, "turns_90": 0.4, "turns_45": 8.8, "length_cells": 21.9},
     },
 }
+
+#: The order in which the paper's Table 1 lists its planners (its baselines, then IQL): the
+#: column order of every table here.
+TABLE_1_ORDER: tuple[str, ...] = tuple(PAPER_TABLE_1["two_walls"])

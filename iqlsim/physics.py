@@ -26,11 +26,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from iqlsim.claims import BASELINES, TABLE_ORDER, verdict_cell
+from iqlsim.claims import verdict_cell
 from iqlsim.core.workers import map_in_workers
 from iqlsim.planner.algorithms import algo_label
 from iqlsim.planner.config import REFERENCES
 from iqlsim.records import counted, fixed_budget, protocol_of
+from iqlsim.roles import BASELINES, TABLE_ORDER
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.result import METRIC_KEYS

@@ -14,10 +14,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from iqlsim.claims import TABLE_ORDER  # noqa: E402
 from iqlsim.convergence import regret_curves  # noqa: E402
 from iqlsim.planner.algorithms import algo_label  # noqa: E402
 from iqlsim.records import counted, protocol_of, protocols_in, values  # noqa: E402
+from iqlsim.roles import ordered  # noqa: E402
 from iqlsim.stats import column_percentiles, mean_sd  # noqa: E402
 
 #: The most episodes a learning curve draws (every k-th when there are more).
@@ -35,7 +35,7 @@ def learning_curves_figure(
     fig, axes = plt.subplots(
         len(rows), len(worlds), figsize=(5.2 * len(worlds), 3.6 * len(rows)), squeeze=False, sharey=True
     )
-    order = [a for a in TABLE_ORDER if a in algos] + [a for a in algos if a not in TABLE_ORDER]
+    order = ordered(algos)
     for i, (state, protocol) in enumerate(rows):
         for j, world in enumerate(worlds):
             ax = axes[i][j]
@@ -106,7 +106,7 @@ def regret_curves_figure(
     protocols = protocols_in(learners) or ["paper"]
     rows = [(state, protocol) for protocol in protocols for state in states]
     curves = regret_curves(learners, x)
-    order = [a for a in TABLE_ORDER if a in algos] + [a for a in algos if a not in TABLE_ORDER]
+    order = ordered(algos)
     fig, axes = plt.subplots(
         len(rows), len(worlds), figsize=(5.4 * len(worlds), 3.5 * len(rows)), squeeze=False, sharey=True
     )
@@ -171,7 +171,7 @@ def _bar_panels(
     one bar per protocol side by side when the runs have several."""
     learners = [r for r in runs if r["algo"] in algos]
     protocols = protocols_in(learners) or ["paper"]
-    order = [a for a in TABLE_ORDER if a in algos] + [a for a in algos if a not in TABLE_ORDER]
+    order = ordered(algos)
     fig, axes = plt.subplots(
         len(states),
         len(worlds),

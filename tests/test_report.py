@@ -15,8 +15,10 @@ from iqlsim.claims import (
     verdict_matrix_data,
 )
 from iqlsim.convergence import optimum_summary, optimum_table
-from iqlsim.report import csv_rows, paper_table_1, report, table_1
+from iqlsim.report import report
+from iqlsim.results_csv import csv_rows
 from iqlsim.stats import Comparison, judge, mean_sd
+from iqlsim.table_1 import paper_table_1, table_1
 
 
 def grid_run(algo, seed, episodes, turns_90, length, clearance, converged=True, world="two_walls"):

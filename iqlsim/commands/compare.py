@@ -188,14 +188,8 @@ def write_report_files(
     (written last, so a report never describes files that are not there yet)."""
     from iqlsim.io import dumps_json_rows, encode_figure, encode_png, figure_files, write_files_atomic
     from iqlsim.plots import figure_5a, figure_5b, learning_curves_figure, regret_curves_figure
-    from iqlsim.report import (
-        FIGURE_5A_FILE,
-        FIGURE_5B_FILE,
-        REGRET_FIGURE,
-        REGRET_MOVES_FIGURE,
-        csv_rows,
-        report,
-    )
+    from iqlsim.report import FIGURE_5A_FILE, FIGURE_5B_FILE, REGRET_FIGURE, REGRET_MOVES_FIGURE, report
+    from iqlsim.results_csv import csv_rows
 
     names = [name for name, _ in world_pairs]
     summary = [s for s in sections if s.startswith("## The paper's physical claims")]

@@ -190,11 +190,11 @@ def _snapshot(name: str, out: Path, source: Path | None) -> bytes | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from iqlsim.claims import TABLE_ORDER
     from iqlsim.commands.compare import write_report_files
     from iqlsim.io import check_out_dir
     from iqlsim.physics import physics_sections, robots_of
     from iqlsim.records import protocol_of
+    from iqlsim.roles import TABLE_ORDER
 
     path = Path(args.results)
     runs, command, descriptions, extras = _load_runs(path)

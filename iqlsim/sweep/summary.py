@@ -13,24 +13,22 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 
-from iqlsim.claims import BASELINES, PAIRWISE_CLAIMS, TABLE_ORDER, claim_block
+from iqlsim.claims import PAIRWISE_CLAIMS, claim_block
 from iqlsim.physics import CLAIMS as PHYSICAL_CLAIMS
 from iqlsim.physics import metric_value as physics_value
 from iqlsim.physics import physics_claims
 from iqlsim.planner.algorithms import algo_label
 from iqlsim.planner.config import REFERENCES
 from iqlsim.records import counted, protocol_of, values
-from iqlsim.report import csv_rows
+from iqlsim.results_csv import csv_rows
+from iqlsim.roles import BASELINES, BASELINES_TEXT, TABLE_ORDER, ordered
 from iqlsim.stats import mean_sd_text
 
 VERDICT_ORDER = ("held", "opposite", "negligible", "not shown", "untestable")
 
 
 def _order(algos: Sequence[str]) -> list[str]:
-    known = [a for a in TABLE_ORDER if a in algos] + [
-        a for a in algos if a not in TABLE_ORDER and a not in REFERENCES
-    ]
-    return known + [a for a in REFERENCES if a in algos]
+    return [a for a in ordered(algos) if a not in REFERENCES] + [a for a in REFERENCES if a in algos]
 
 
 def _mean(values: list[float], digits: int = 2) -> str:
@@ -203,7 +201,7 @@ def grid_claims_table(records: list[dict]) -> str:
         return "_The claims are IQL's; the sweep has no IQL runs._"
     baselines = [b for b in BASELINES if b in algos]
     if not baselines:
-        return "_The claims compare IQL with CQL, NNQL or SARSA; the sweep has none of them._"
+        return f"_The claims compare IQL with {BASELINES_TEXT}; the sweep has none of them._"
     headers = [
         "family",
         "state / protocol",
@@ -244,7 +242,7 @@ def physical_claims_table(records: list[dict]) -> str:
                 by_algo: dict[str, list[dict]] = {}
                 for r in runs:
                     physics = (r.get("physics") or {}).get(robot)
-                    if r["algo"] in ("iql", *BASELINES) and physics and counted(r):
+                    if r["algo"] in TABLE_ORDER and physics and counted(r):
                         by_algo.setdefault(r["algo"], []).append({**r, "physics": physics})
                 verdicts = physics_claims(by_algo) if "cql" in by_algo else {}
                 for _, key, *_ in PHYSICAL_CLAIMS:
