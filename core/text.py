@@ -6,6 +6,7 @@ iqlsim, so ``worlds``, ``planner``, ``sim`` and the command line can all say wha
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 SHOWN_CHARS = 80
@@ -61,3 +62,49 @@ def shown(value: Any, limit: int = SHOWN_CHARS) -> str:
         pass
     text = "".join(parts)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+_MARKDOWN_ESCAPES = str.maketrans(
+    {
+        "\\": "\\\\",
+        "`": "\\`",
+        "*": "\\*",
+        "[": "\\[",
+        "]": "\\]",
+        "|": "\\|",
+        "&": "&amp;",
+        "<": "&lt;",
+        ">": "&gt;",
+    }
+)
+
+
+def markdown_text(value: Any, limit: int = 200, code: bool = False) -> str:
+    """A string from a user's input (a world's name or description, a robot's title, a sweep's
+    family, a recorded command, a path's label) as it may stand in report.md: on one line (line
+    breaks and tabs become spaces, so it can start no heading, list or table row), with the
+    characters that would make HTML, a code span, a link, emphasis or a table cell escaped, and
+    cut to ``limit`` characters. A leading ``#``, ``-``, ``+`` or ``=`` is escaped too. Names
+    made of letters, digits, ``_``, ``-``, ``.`` and spaces come out as they went in. With
+    ``code``, the text as a code span instead (`` `iqlsim compare ...` ``: nothing inside one is
+    markup), fenced with more backticks than it holds in a row. The one place every report
+    escapes such text (``tests/test_report_escaping.py``)."""
+    text = " ".join(str(value).split())
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    if code:
+        fence = "`" * (1 + max((len(run) for run in re.findall("`+", text)), default=0))
+        pad = " " if text.startswith("`") or text.endswith("`") else ""
+        # GitHub's tables split a row at every |, a code span's too, unless it is written \|
+        return f"{fence}{pad}{text.replace('|', chr(92) + '|')}{pad}{fence}"
+    text = text.translate(_MARKDOWN_ESCAPES)
+    return "\\" + text if text[:1] in ("#", "-", "+", "=") else text
+
+
+def figure_text(value: Any, limit: int = 200) -> str:
+    """A string from a user's input as a matplotlib title or label shows it: on one line, cut
+    to ``limit``, and with ``$`` escaped so that it is never read as mathtext."""
+    text = " ".join(str(value).split())
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    return text.replace("$", r"\$")

@@ -27,6 +27,7 @@ from collections.abc import Callable
 import numpy as np
 
 from iqlsim.claims import verdict_cell
+from iqlsim.core.text import markdown_text
 from iqlsim.core.workers import map_in_workers
 from iqlsim.planner.algorithms import algo_label
 from iqlsim.planner.config import REFERENCES
@@ -372,7 +373,11 @@ def claims_by_robot(
                 )
                 cells = robot.get("cell_size_m", {}).get(world)
                 for baseline in (b for b in BASELINES if b in by_algo and b in baselines):
-                    row = [f"`{robot['name']}`", "–" if cells is None else f"{cells:g} m", place]
+                    row = [
+                        markdown_text(robot["name"], code=True),
+                        "–" if cells is None else f"{cells:g} m",
+                        place,
+                    ]
                     row.append(algo_label(baseline))
                     for _, key, per_wheel, *_ in CLAIMS:
                         verdict = verdicts[(key, baseline)]
@@ -398,14 +403,14 @@ def physics_report_section(
     tables, driven once (a path is not learned: there is nothing to average).
     """
     robot = robot or {"name": "default", "title": "default"}
-    heading = f"## Physics check (pybullet), robot `{robot['name']}`" + (
+    heading = f"## Physics check (pybullet), robot {markdown_text(robot['name'], code=True)}" + (
         f", protocol `{protocol}`" if protocol else ""
     )
     lines = [heading, ""]
     limit = robot.get("motor_torque_limit_nm")
     about = f" (motor limit {limit:g} N m a wheel)" if limit else ""
     lines.append(
-        f"Each plan driven by the PD follower on the simulated {robot['title']}{about} (docs/robots.md, "
+        f"Each plan driven by the PD follower on the simulated {markdown_text(robot['title'])}{about} (docs/robots.md, "
         "docs/simulation.md), the plans made in its configuration space. Mean ± SD over the runs that count (Table "
         "1's: converged under a stop rule, with a plan under a fixed budget) whose robot reached the goal; *reached* "
         "and *collisions (all runs)* count every run that counts."
@@ -450,7 +455,7 @@ def physics_report_section(
         for path in (p for p in paths if p["world"] == world):
             physics = path["physics"]
             scaled = physics.get("path_scaled_by", 1.0)
-            label = f"path `{path['label']}`" + (
+            label = f"path {markdown_text(path['label'], code=True)}" + (
                 "" if scaled == 1.0 else f" (scaled {scaled:g}x with the cells)"
             )
             cells = [label, "1/1" if physics.get("reached_goal") else "0/1"]

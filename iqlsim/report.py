@@ -26,6 +26,7 @@ from iqlsim.claims import (
     verdict_summary,
 )
 from iqlsim.convergence import OPTIMUM_METHOD, optimum_summary, optimum_table
+from iqlsim.core.text import markdown_text
 from iqlsim.method import counting_text, method_section, protocol_configs
 from iqlsim.nnql_prior import nnql_section
 from iqlsim.records import protocol_of, protocols_in
@@ -78,7 +79,9 @@ def report(
     out = [
         "# iqlsim compare: the paper's Table 1",
         "",
-        f"Command: `{command}`" if command else "Command: not recorded (these results predate the record)",
+        f"Command: {markdown_text(command, limit=2000, code=True)}"
+        if command
+        else "Command: not recorded (these results predate the record)",
         "",
         f"{n_runs} runs per {per}; run *i* uses seed *base + i* and is reproduced by "
         "`iqlsim plan --seed` with that seed. " + counting_text(configs),
@@ -103,7 +106,7 @@ def report(
             for world, description in worlds:
                 out += [f"### {world}" + (f" (protocol `{protocol}`)" if several else ""), ""]
                 if description:
-                    out += [f"_{description}_", ""]
+                    out += [f"_{markdown_text(description)}_", ""]
                 out += [table_1(runs, world, state, algos, protocol), ""]
                 paper = paper_table_1(world, algos)
                 if paper is not None:

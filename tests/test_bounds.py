@@ -174,3 +174,29 @@ def test_a_utm_map_origin_imports(tmp_path):
     text = (fixture / "testmap.yaml").read_text(encoding="utf-8")
     (tmp_path / "map.yaml").write_text(text.replace("[2.0, 3.0, 1.0]", "[500000.0, 9999999.0, -3.1]"))
     assert read_ros_map(tmp_path / "map.yaml").origin == (500000.0, 9999999.0, -3.1)
+
+
+@pytest.mark.parametrize(
+    ("cell_size", "robots", "says"),
+    [
+        ("1e-9", "", "0.001 to 1000 m (a world may have)"),
+        ("1500", "", "0.001 to 1000 m (a world may have)"),
+        ("0.005", "robots: [burger]\n", "0.01 to 20 m (the simulator drives)"),
+        ("25", "robots: [burger]\n", "0.01 to 20 m (the simulator drives)"),
+    ],
+)
+def test_a_sweeps_cell_size_has_the_bounds_world_files_and_the_simulator_declare(
+    tmp_path, capsys, cell_size, robots, says
+):
+    from iqlsim.cli import main
+    from iqlsim.sim.config import SIM_CELL_SIZE_RANGE_M
+    from iqlsim.worlds.limits import CELL_SIZE_RANGE_M
+
+    assert str(CELL_SIZE_RANGE_M[0]) in says or str(SIM_CELL_SIZE_RANGE_M[0]) in says
+    (tmp_path / "tiny.yaml").write_text("name: tiny\ngrid: |\n  S..\n  ..G\n")
+    spec = tmp_path / "sweep.yaml"
+    spec.write_text(f"maps: [tiny.yaml]\nplanners: [cql]\nseeds: 1\ncell_size: {cell_size}\n{robots}")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and says in err and "sweep.yaml:4:" in err
+    assert not (tmp_path / "out").exists()  # refused before anything was made

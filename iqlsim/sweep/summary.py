@@ -14,6 +14,7 @@ from collections import Counter
 from collections.abc import Sequence
 
 from iqlsim.claims import PAIRWISE_CLAIMS, claim_block
+from iqlsim.core.text import markdown_text
 from iqlsim.physics import CLAIMS as PHYSICAL_CLAIMS
 from iqlsim.physics import metric_value as physics_value
 from iqlsim.physics import physics_claims
@@ -55,7 +56,7 @@ def _map_blocks(records: list[dict]) -> list[tuple[str, str, str, list[dict]]]:
         maps.setdefault(r["family"], set()).add(r.get("map"))
     groups = _grouped(records, lambda r: (r["family"], r.get("map"), r["state"], protocol_of(r)))
     return [
-        (family if len(maps[family]) == 1 else f"{family}: {name}", state, protocol, mine)
+        (markdown_text(family if len(maps[family]) == 1 else f"{family}: {name}"), state, protocol, mine)
         for (family, name, state, protocol), mine in groups.items()
     ]
 
@@ -265,7 +266,8 @@ def failures_section(failures: list[dict]) -> str:
     for failure in failures[:50]:
         first = (failure["error"] or "").splitlines()[0][:300] if failure["error"] else "?"
         lines.append(
-            f"- run {failure['position']} ({failure['label']}), attempts {failure['attempts']}: `{first}`"
+            f"- run {failure['position']} ({markdown_text(failure['label'])}), attempts {failure['attempts']}: "
+            f"{markdown_text(first, limit=300, code=True)}"
         )
     if len(failures) > 50:
         lines.append(f"- … and {len(failures) - 50} more (results.csv has none of them; the store has all)")

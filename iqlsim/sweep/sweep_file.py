@@ -35,12 +35,13 @@ from iqlsim.errors import UsageError
 from iqlsim.planner.algorithms import LEARNERS
 from iqlsim.planner.config import ALGORITHMS, REFERENCES, STATE_MODELS, ConfigError, PlannerConfig
 from iqlsim.planner.protocols import PROTOCOLS, parse_protocol, protocol_config, protocol_label
-from iqlsim.sim.config import SimConfig
+from iqlsim.sim.config import SIM_CELL_SIZE_RANGE_M, SimConfig
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.fit import FIT
 from iqlsim.sim.robots import RobotError, resolve_robot
 from iqlsim.worlds import WorldError
 from iqlsim.worlds.inputs import InputError, compose_yaml, read_text
+from iqlsim.worlds.limits import CELL_SIZE_RANGE_M
 
 MAX_BYTES = 256 * 1024
 MAX_SEEDS = 10_000
@@ -205,16 +206,21 @@ class _Reader:
             )
         return value
 
-    def number(self, node: yaml.Node, key: str) -> float:
+    def cell_size(self, node: yaml.Node, key: str, simulated: bool) -> float:
+        """A cell size in metres: what a world may have (worlds.limits.CELL_SIZE_RANGE_M, the
+        one declaration world files, --cell-size and sweeps share), and with robots to drive it
+        what the simulator drives (sim.config.SIM_CELL_SIZE_RANGE_M)."""
         text = self.scalar(node, key)
         try:
             value = float(text) if len(text) <= 40 else float("nan")
         except ValueError:
             value = float("nan")
-        if not (np.isfinite(value) and 0 < value <= 1000):
+        low, high = SIM_CELL_SIZE_RANGE_M if simulated else CELL_SIZE_RANGE_M
+        what = "the simulator drives" if simulated else "a world may have"
+        if not (np.isfinite(value) and low <= value <= high):
             raise self.fail(
                 node,
-                f"'{key}' must be a number of metres in (0, 1000], got {text[:40]!r}",
+                f"'{key}' must be {low:g} to {high:g} m ({what}), got {text[:40]!r}",
                 f"write for example {key}: 0.5",
             )
         return value
@@ -311,7 +317,7 @@ def parse_spec(text: str, path: str = "<text>") -> SweepSpec:
         cell_size = (
             FIT
             if reader.scalar(value("cell_size"), "cell_size") == FIT
-            else reader.number(value("cell_size"), "cell_size")
+            else reader.cell_size(value("cell_size"), "cell_size", simulated=bool(robots))
         )
     planner = _options(reader, value("planner"), "planner", PlannerConfig, exclude=("state", "protocol"))
     sim = _options(reader, value("sim"), "sim", SimConfig, exclude=("robot",))
@@ -546,7 +552,7 @@ def _maps(reader: _Reader, node: yaml.Node) -> list[MapEntry]:
                     "a map's own 'cell_size' is for a ros map",
                     "use the sweep's 'cell_size' for worlds and movingai maps",
                 )
-            cell_size = reader.number(keys["cell_size"][1], "cell_size")
+            cell_size = reader.cell_size(keys["cell_size"][1], "cell_size", simulated=False)
         name = reader.scalar(keys["name"][1], "name") if "name" in keys else None
         family = (
             reader.scalar(keys["family"][1], "family")
