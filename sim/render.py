@@ -25,6 +25,7 @@ matplotlib.use("Agg")  # headless: no display on this machine or in CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from iqlsim.core.text import figure_text
 from iqlsim.sim.bullet import pybullet  # noqa: E402
 from iqlsim.sim.config import SimConfig  # noqa: E402
 from iqlsim.sim.errors import SimError  # noqa: E402
@@ -657,7 +658,7 @@ def encode_video(
 def _run_title(axis, title: str, caption: Sequence[str]) -> None:
     """The plot's title, then the run it shows (world, planner and seed, robot: the snapshot's
     caption lines), so that a plot read on its own says whose run it is."""
-    axis.set_title("\n".join([title, *caption]), fontsize=9, loc="left")
+    axis.set_title("\n".join([title, *(figure_text(line) for line in caption)]), fontsize=9, loc="left")
 
 
 def torque_figure(trace: Trace, config: SimConfig, caption: Sequence[str] = ()):
@@ -786,5 +787,5 @@ def driven_paths_figure(
         Line2D([], [], marker="s", linestyle="", color=np.array(OBSTACLE_RGB) / 255, label="obstacle"),
     ]
     figure.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=8, frameon=False)
-    figure.suptitle(title, fontsize=11)
+    figure.suptitle(figure_text(title), fontsize=11)
     return figure

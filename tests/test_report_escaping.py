@@ -83,3 +83,19 @@ def test_hostile_text_in_a_sweep_file_stays_text_in_its_report(tmp_path, field):
     text = (out / "report.md").read_text()
     assert_safe(text)
     assert "&lt;script&gt;" in text
+
+
+def test_a_dollar_in_a_robots_title_is_no_mathtext_in_the_plots():
+    import numpy as np
+
+    from iqlsim.sim.config import SimConfig
+    from iqlsim.sim.render import torque_figure
+    from iqlsim.sim.trace import TRACE_COLUMNS, Trace
+
+    trace = Trace.recorder(3)
+    for t in range(3):
+        trace.append(tuple(np.zeros(len(TRACE_COLUMNS)) + t), False)
+    figure = torque_figure(trace.trace(), SimConfig(), ["two_walls: CQL", "robot $x^2$ costs $5"])
+    title = figure.axes[0].get_title(loc="left")
+    assert "\\$x^2\\$" in title  # escaped: drawn as written, not as math
+    figure.canvas.draw()  # and it draws
