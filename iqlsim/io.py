@@ -108,19 +108,40 @@ def _temporary_copy(target: Path, data: bytes, mode: int) -> Path:
 def _backup(target: Path) -> Path | None:
     """A copy of the file at ``target`` beside it (None if there is none), so that a set whose
     renaming fails half-way can be put back: a hard link, else (a file system without them,
-    vfat or SMB) a copy; None too if neither can be made."""
+    vfat or SMB) a copy; None too if neither can be made. The copy is a new file (``O_EXCL``,
+    ``O_NOFOLLOW``): never written through a link or into a file already there, and the old
+    file is read without following a link or waiting on a pipe put in its place."""
     if not os.path.lexists(target):
         return None
-    backup = target.with_name(f".{target.name}.{os.getpid()}.{os.urandom(4).hex()}.old")
+    backup = target.with_name(f".{target.name}.{os.getpid()}.{os.urandom(8).hex()}.old")
     try:
         os.link(target, backup, follow_symlinks=False)
         return backup
+    except FileExistsError:  # a random name taken: something put there, not ours to touch
+        return None
     except OSError:
         pass
+    made = False
     try:
-        shutil.copy2(target, backup, follow_symlinks=False)
+        if os.path.islink(target):
+            os.symlink(os.readlink(target), backup)
+            made = True
+        else:
+            source = os.open(target, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+            try:
+                if not stat.S_ISREG(os.fstat(source).st_mode):
+                    return None
+                flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+                copy = os.open(backup, flags, 0o600)
+                made = True
+                with open(copy, "wb") as written, open(source, "rb", closefd=False) as read:
+                    shutil.copyfileobj(read, written)
+            finally:
+                os.close(source)
+            shutil.copystat(target, backup, follow_symlinks=False)
     except BaseException as exc:
-        backup.unlink(missing_ok=True)
+        if made:
+            backup.unlink(missing_ok=True)
         if isinstance(exc, OSError):
             return None
         raise

@@ -1,5 +1,6 @@
 """The Table 1 report and the claim verdicts: what they say is computed from the runs."""
 
+import json
 import re
 from pathlib import Path
 
@@ -589,9 +590,14 @@ PAPER_SLICE = Path(__file__).parent / "fixtures" / "results" / "paper_two_walls_
 
 @pytest.fixture
 def simulated_results(tmp_path):
-    """A small results.json with physics (a copy of PAPER_SLICE)."""
+    """A small results.json with physics (PAPER_SLICE, with the format version compare writes now:
+    the fixture predates it, and a file without one is said so on stderr)."""
+    from iqlsim.io import dumps_json_rows
+    from iqlsim.records import RESULTS_FORMAT
+
     path = tmp_path / "results.json"
-    path.write_bytes(PAPER_SLICE.read_bytes())
+    document = {**json.loads(PAPER_SLICE.read_text()), "format_version": RESULTS_FORMAT}
+    path.write_text(dumps_json_rows(document, "runs"))
     return path
 
 

@@ -188,6 +188,7 @@ def write_report_files(
     (written last, so a report never describes files that are not there yet)."""
     from iqlsim.io import dumps_json_rows, encode_figure, encode_png, figure_files, write_files_atomic
     from iqlsim.plots import figure_5a, figure_5b, learning_curves_figure, regret_curves_figure
+    from iqlsim.records import RESULTS_FORMAT
     from iqlsim.report import FIGURE_5A_FILE, FIGURE_5B_FILE, REGRET_FIGURE, REGRET_MOVES_FIGURE, report
     from iqlsim.results_csv import csv_rows
 
@@ -214,7 +215,8 @@ def write_report_files(
     writer.writerows(rows)
     # The command (None: not recorded) and the worlds' descriptions, for 'iqlsim report'.
     worlds = [{"name": name, "description": description} for name, description in world_pairs]
-    document = {"command": command, "worlds": worlds, "runs": runs}
+    # format_version: the layout 'iqlsim report' checks (iqlsim.records.RESULTS_FORMAT).
+    document = {"command": command, "format_version": RESULTS_FORMAT, "worlds": worlds, "runs": runs}
     if robots:
         document["robots"] = list(robots)
     if paths:

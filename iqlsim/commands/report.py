@@ -5,6 +5,13 @@ and every text and figure is drawn anew with the current report code. The physic
 from the measurements stored in the runs, and the driven-path figures (PNG and SVG, as every
 figure) from the driven paths they stored; the snapshots, which need the simulator, are linked
 where they already are in ``--out`` (``compare`` writes them beside results.json).
+
+The results are checked before anything is drawn (:func:`_load_runs`). results.json carries its
+layout's version, ``format_version`` (:data:`iqlsim.records.RESULTS_FORMAT`, 1); a file of
+another version is refused. A file without one was written before results.json carried one, in
+format 1's layout: it is read as format 1, and one line on stderr says so (the results.json that
+``report`` writes beside the report carries the version). Every run must be a run record
+(:func:`iqlsim.records.record_problem`), and no number may be NaN or infinite.
 """
 
 from __future__ import annotations
@@ -21,37 +28,137 @@ from iqlsim.planner.config import REFERENCES
 from iqlsim.worlds.inputs import InputError, load_json, read_bytes
 
 MAX_RESULTS_BYTES = 1 << 30
+HEAD_BYTES = 1 << 20
+"""How much of a results file is read before the whole is parsed: enough for the members that
+``compare`` writes before its runs (it sorts the keys: ``format_version`` comes before ``runs``)
+and for the first run, so that a file of another format, or whose runs are not run records, is
+refused at once, however large it is."""
+_FIX = "give the results.json that 'iqlsim compare' wrote"
+_NOT_READ = object()
 
 
-_RUN_FIELDS = {"world": str, "algo": str, "state": str, "seed": int, "converged": bool}
+def _refusal(path: Path, message: str, fix: str = _FIX) -> UsageError:
+    return UsageError(f"{path}: {message} ({fix})")
+
+
+def _check_version(path: Path, version) -> None:
+    """Refuse a ``format_version`` other than :data:`iqlsim.records.RESULTS_FORMAT`."""
+    from iqlsim.records import RESULTS_FORMAT
+    from iqlsim.worlds.inputs import shown
+
+    if type(version) is int and version == RESULTS_FORMAT:
+        return
+    if type(version) is int and version > RESULTS_FORMAT:
+        raise _refusal(
+            path,
+            f"is results format {version}, newer than the format {RESULTS_FORMAT} this iqlsim reads",
+            "read it with the iqlsim that wrote it, or a newer one",
+        )
+    raise _refusal(
+        path,
+        f"its format_version {shown(version, 24)} is not a results format (this iqlsim reads {RESULTS_FORMAT})",
+    )
+
+
+def _head(data: bytes) -> tuple[dict, object]:
+    """The top-level members of ``data`` before its ``runs``, and its first run (``_NOT_READ`` if
+    the head does not show one), read from the first :data:`HEAD_BYTES` without parsing the
+    whole; what cannot be read there is left to the full parse."""
+    import json
+    import re
+
+    text = data[:HEAD_BYTES].decode("utf-8", errors="ignore")
+    space = re.compile(r"[ \t\n\r]*")
+    decoder = json.JSONDecoder()
+    members: dict = {}
+    try:
+        at = space.match(text, 0).end()
+        if text[at : at + 1] != "{":
+            return members, _NOT_READ
+        at += 1
+        while True:
+            at = space.match(text, at).end()
+            if text[at : at + 1] != '"':
+                break
+            key, at = decoder.raw_decode(text, at)
+            at = space.match(text, at).end()
+            if text[at : at + 1] != ":":
+                break
+            at = space.match(text, at + 1).end()
+            if key == "runs":
+                if text[at : at + 1] == "[":
+                    at = space.match(text, at + 1).end()
+                    if text[at : at + 1] not in ("]", ""):
+                        return members, decoder.raw_decode(text, at)[0]
+                break
+            members[key], at = decoder.raw_decode(text, at)
+            at = space.match(text, at).end()
+            if text[at : at + 1] != ",":
+                break
+            at += 1
+    except (ValueError, RecursionError):  # (JSONDecodeError is a ValueError) the full parse says where
+        pass
+    return members, _NOT_READ
+
+
+def _may_hold_non_finite(raw: bytes) -> bool:
+    """Whether JSON text can hold a number that is not finite: Python's reader takes ``NaN``,
+    ``Infinity`` and ``-Infinity``, and a float too large for a double (an exponent of three
+    digits, or hundreds of digits) becomes an infinity. Without any of these (as in every file
+    iqlsim writes) the parsed value need not be walked."""
+    import re
+
+    return b"NaN" in raw or b"Infinity" in raw or re.search(rb"[eE]\+?[0-9]{3}|[0-9]{300}", raw) is not None
+
+
+def _run_refusal(path: Path, index: int, problem: str) -> UsageError:
+    place = f"runs[{index}]"
+    return _refusal(path, f"{place} {problem}" if problem.startswith("is ") else f"{place}.{problem}")
 
 
 def _load_runs(path: Path) -> tuple[list[dict], str | None, dict[str, str], dict]:
-    fix = "give the results.json that 'iqlsim compare' wrote"
+    """The runs of a results file and what the report needs beside them, every run checked as a
+    run record (:func:`iqlsim.records.record_problem`: the fields the report reads, finite
+    numbers, known algorithms and states) and the file's ``format_version`` as format 1's; a
+    file without one (written before results.json carried one) is read as format 1, and said so
+    in one line on stderr. The version and the first run are checked before the whole file is
+    parsed (:func:`_head`)."""
+    from iqlsim.records import RESULTS_FORMAT, first_non_finite, record_problem
+
     try:
-        data = load_json(
-            read_bytes(path, "results", MAX_RESULTS_BYTES, missing=fix, too_big=fix),
-            str(path),
-            "results",
-            fix,
-        )
+        raw = read_bytes(path, "results", MAX_RESULTS_BYTES, missing=_FIX, too_big=_FIX)
+        head, first = _head(raw)
+        if "format_version" in head:
+            _check_version(path, head["format_version"])
+        if first is not _NOT_READ:
+            problem = record_problem(first)
+            if problem is None and (where := first_non_finite(first)) is not None:
+                problem = f"{where[0]} is {where[1]} (JSON has no such number: not a file iqlsim wrote)"
+            if problem is not None:
+                raise _run_refusal(path, 0, problem)
+        data = load_json(raw, str(path), "results", _FIX)
     except InputError as exc:
         raise UsageError(str(exc)) from None
-    runs = data.get("runs") if isinstance(data, dict) else None
+    if not isinstance(data, dict):
+        raise _refusal(path, "is not a results file (a JSON object with a 'runs' list)")
+    if "format_version" in data:
+        _check_version(path, data["format_version"])
+    else:
+        print(
+            f"iqlsim report: {path} has no format_version (written before results.json carried one): read as "
+            f"format {RESULTS_FORMAT}",
+            file=sys.stderr,
+        )
+    runs = data.get("runs")
     if not isinstance(runs, list) or not runs:
-        raise UsageError(f"{path}: has no 'runs' list (give a results.json of 'iqlsim compare')")
+        raise _refusal(path, "has no 'runs' list")
     for i, run in enumerate(runs):
-        bad = [
-            k
-            for k, kind in _RUN_FIELDS.items()
-            if not isinstance(run, dict) or not isinstance(run.get(k), kind)
-        ]
-        if not bad and not (isinstance(run.get("config"), dict) and "metrics" in run):
-            bad = ["config", "metrics"]
-        if bad:
-            raise UsageError(
-                f"{path}: run {i} lacks or mistypes {', '.join(bad)} (give a results.json of 'iqlsim compare')"
-            )
+        problem = record_problem(run)
+        if problem is not None:
+            raise _run_refusal(path, i, problem)
+    where = first_non_finite(data) if _may_hold_non_finite(raw) else None
+    if where is not None:
+        raise _refusal(path, f"{where[0]} is {where[1]} (JSON has no such number: not a file iqlsim wrote)")
     command = data.get("command")
     descriptions = {}
     for item in data.get("worlds") or []:
@@ -62,7 +169,23 @@ def _load_runs(path: Path) -> tuple[list[dict], str | None, dict[str, str], dict
         ):
             descriptions[item["name"]] = item["description"]
     extras = {key: data[key] for key in ("robots", "paths") if isinstance(data.get(key), list)}
+    _check_extras(path, extras)
     return runs, command if isinstance(command, str) else None, descriptions, extras
+
+
+def _check_extras(path: Path, extras: dict) -> None:
+    """The robots and the other planners' paths (``compare --path``) beside the runs: the
+    fields the physics sections read."""
+    from iqlsim.records import PATH_FIELDS, ROBOT_FIELDS, field_problem
+
+    for key, fields in (("robots", ROBOT_FIELDS), ("paths", PATH_FIELDS)):
+        for i, item in enumerate(extras.get(key, ())):
+            problem = field_problem(item, fields)
+            if problem is not None:
+                place = f"{key}[{i}]"
+                raise _refusal(
+                    path, f"{place} {problem}" if problem.startswith("is ") else f"{place}.{problem}"
+                )
 
 
 def _first_seen(values) -> list:

@@ -23,6 +23,8 @@ MAX_JOBS = 256
 EXIT_FAILED_RUNS = 1
 """Exit code of a sweep that finished but recorded failed runs (their errors are in the report)."""
 EXIT_INTERRUPTED = 130
+REPORT_FILES = ("report.md", "results.csv", "suboptimality.png", "suboptimality.svg")
+"""What :func:`write_report` writes: checked before any work (a pipe there is refused at once)."""
 
 
 @contextlib.contextmanager
@@ -50,33 +52,39 @@ def _positive(text: str) -> int:
 
 
 def write_report(store: RunStore, out: Path, command: str) -> Path:
-    """report.md, results.csv and the figures, from what the store holds now."""
+    """report.md, results.csv and the figures, from what the store holds now (every row checked
+    first: a damaged store is refused in one line, :meth:`RunStore.checked`)."""
     from iqlsim.io import encode_figure, figure_files, write_files_atomic
     from iqlsim.sweep.summary import results_csv, suboptimality, suboptimality_figure, summary_report
 
     spec = store.meta("spec")
-    records = list(store.records())
+    scan = store.checked()  # one snapshot: the counts, records and failures agree
+    records = scan.records
     files: dict[str, bytes] = {}
     if any(suboptimality(r) is not None for r in records):
         files.update(figure_files("suboptimality.png", encode_figure(suboptimality_figure(records))))
     files["results.csv"] = results_csv(records).encode("utf-8")
     figures = [name for name in files if name.endswith(".png")]
-    text = summary_report(records, store.counts(), store.failures(), spec["name"], command, figures)
+    text = summary_report(records, scan.counts, scan.failures, spec["name"], command, figures)
     files["report.md"] = text.encode("utf-8")  # last: a report never names files not yet there
     write_files_atomic(out, files)  # one set: never a new CSV beside an old report
     return out / "report.md"
 
 
 def run_report(args: argparse.Namespace) -> int:
-    from iqlsim.io import check_out_dir
+    from iqlsim.io import check_out_dir, check_outputs
     from iqlsim.sweep.store import RunStore
 
     if args.target is None:
         raise UsageError("give the sweep's folder: iqlsim sweep report DIR")
+    out = check_out_dir(args.out or args.target)
+    check_outputs(out, REPORT_FILES)
     store = RunStore.open(args.target, read_only=True)
     try:
-        out = check_out_dir(args.out or args.target)
-        path = write_report(store, out, store.meta("command") or f"iqlsim sweep ... --out {args.target}")
+        command = store.meta("command")
+        path = write_report(
+            store, out, command if isinstance(command, str) else f"iqlsim sweep ... --out {args.target}"
+        )
         counts = store.counts()
     finally:
         store.close()
@@ -87,7 +95,7 @@ def run_report(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from iqlsim.io import check_out_dir
+    from iqlsim.io import check_out_dir, check_outputs
     from iqlsim.sweep.spec import expand, load_spec
 
     if args.spec == REPORT:
@@ -107,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
             "--jobs is the local process pool's size; with --scheduler, the cluster's workers run"
         )
     out = check_out_dir(args.out)
+    check_outputs(out, REPORT_FILES)
     spec = load_spec(args.spec)
     tasks = expand(spec)
     canonical = spec.canonical()
@@ -115,30 +124,86 @@ def run(args: argparse.Namespace) -> int:
         return _open_and_sweep(args, out, spec, tasks, canonical)
 
 
+LOCK_FILE = ".sweep.lock"
+
+
+def _open_lock(path: Path) -> int:
+    """The lock file's descriptor, locked: never through a symbolic link (O_NOFOLLOW), never a
+    pipe or a device (opened without waiting, then refused), and the file that is at ``path``
+    once it is locked (a sweep that just ended removes its lock: lock the new one)."""
+    import errno
+    import fcntl
+    import stat
+
+    from iqlsim.worlds.inputs import file_kind
+
+    flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC | getattr(os, "O_NOCTTY", 0)
+    fix = "remove it; a sweep takes its lock only in a regular file of its own in --out"
+    for _ in range(100):
+        try:
+            fd = os.open(path, flags, 0o644)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise UsageError(f"{path}: is a symbolic link, not a sweep's lock file ({fix})") from None
+            raise UsageError(
+                f"{path}: cannot be opened ({exc.strerror or exc}): check --out's permissions"
+            ) from None
+        try:
+            info = os.fstat(fd)
+            if not stat.S_ISREG(info.st_mode):
+                raise UsageError(f"{path}: is {file_kind(info.st_mode)}, not a sweep's lock file ({fix})")
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise UsageError(
+                    f"--out {path.parent}: another sweep is running in this folder (wait for it, or stop it)"
+                ) from None
+            with contextlib.suppress(FileNotFoundError):
+                now = os.lstat(path)
+                if (now.st_dev, now.st_ino) == (info.st_dev, info.st_ino):
+                    return fd
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)  # removed or replaced while we locked it: lock what is there now
+    raise UsageError(f"--out {path.parent}: its lock file keeps changing: is another sweep starting there?")
+
+
 @contextlib.contextmanager
 def _locked(out: Path):
     """One sweep at a time in a folder: a second one (a second --resume, say) would run the
-    same pending runs again."""
-    import fcntl
-
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / ".sweep.lock", "a") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise UsageError(
-                f"--out {out}: another sweep is running in this folder (wait for it, or stop it)"
-            ) from None
+    same pending runs again. The lock file is removed as the sweep ends, and a folder this call
+    made is removed too if nothing was put in it (a sweep refused before its store was made)."""
+    made = not os.path.lexists(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(
+            f"--out {out}: cannot be made ({exc.strerror or exc}): choose another --out"
+        ) from None
+    path = out / LOCK_FILE
+    try:
+        fd = _open_lock(path)
         try:
             yield
         finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+            with contextlib.suppress(OSError):
+                now, mine = os.lstat(path), os.fstat(fd)
+                if (now.st_dev, now.st_ino) == (mine.st_dev, mine.st_ino):
+                    path.unlink()  # while it is held: whoever opens the path next makes a new one
+            os.close(fd)  # (closing unlocks)
+    finally:
+        if made:
+            with contextlib.suppress(OSError):
+                out.rmdir()  # only if empty
 
 
 def _check_resume(args, out: Path) -> bool:
-    from iqlsim.sweep.store import STORE_FILE, store_path
+    from iqlsim.sweep.store import STORE_FILE, check_store_files, store_path
 
-    exists = store_path(out).exists()
+    exists = os.path.lexists(store_path(out))
+    if exists:
+        check_store_files(store_path(out))  # a link or a pipe named runs.sqlite is no sweep
     if exists and not args.resume:
         raise UsageError(
             f"--out {out} already holds a sweep ({STORE_FILE}): add --resume to continue it, or choose another --out"
@@ -151,23 +216,42 @@ def _check_resume(args, out: Path) -> bool:
 
 
 def _open_and_sweep(args, out: Path, spec, tasks, canonical) -> int:
+    from iqlsim.sweep import engine
     from iqlsim.sweep.store import RunStore
 
     exists = _check_resume(args, out)  # again, now that no other sweep can start here
-    if exists:
-        store = RunStore.open(out)
-        try:
-            store.check_same(canonical, tasks)
-        except BaseException:
-            store.close()
-            raise
-    else:
-        store = RunStore.create(out, canonical, tasks)
-        store.set_meta("command", _command(args))
-    try:
-        return _sweep(args, out, store, tasks)
-    finally:
-        store.close()
+    with contextlib.ExitStack() as stack:
+        store = None
+        if exists:
+            store = RunStore.open(out)
+            stack.callback(store.close)
+            _repair(store, tasks, store.check_same(canonical, tasks))
+        client = None
+        wanted = ("pending", "failed") if args.retry_failed else ("pending",)
+        if args.scheduler is not None and (store is None or store.keys(*wanted)):
+            # Before a new store is made: a scheduler that cannot be reached leaves nothing behind,
+            # and the same command runs once it can be.
+            client = stack.enter_context(engine.dask_client(args.scheduler, args.workers))
+        if store is None:
+            store = RunStore.create(out, canonical, tasks)
+            stack.callback(store.close)
+            store.set_meta("command", _command(args))
+        return _sweep(args, out, store, tasks, client)
+
+
+def _repair(store: RunStore, tasks, rows: list[int]) -> None:
+    """A resumed store's damaged and missing runs (``rows``: those whose definition is damaged)
+    made pending, to be run again, and said in one line."""
+    scan = store.scan()
+    problem = "; ".join(
+        filter(
+            None,
+            [scan.problem(), rows and f"run(s) {', '.join(map(str, rows[:5]))} have a damaged definition"],
+        )
+    )
+    if problem:
+        made = store.repair(scan, tasks, rows)
+        print(f"iqlsim sweep: {store.path}: {problem}: running {made} run(s) again", file=sys.stderr)
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -176,7 +260,7 @@ def _command(args: argparse.Namespace) -> str:
     return "iqlsim " + " ".join(shlex.quote(a) for a in args.argv if a != "--resume")
 
 
-def _sweep(args: argparse.Namespace, out: Path, store: RunStore, tasks) -> int:
+def _sweep(args: argparse.Namespace, out: Path, store: RunStore, tasks, client=None) -> int:
     from tqdm import tqdm
 
     from iqlsim.progress import LINE_INTERVAL_S, progress_mode
@@ -222,12 +306,11 @@ def _sweep(args: argparse.Namespace, out: Path, store: RunStore, tasks) -> int:
         with _sigterm_as_interrupt():
             if not todo:
                 pass
-            elif args.scheduler is not None:
-                with engine.dask_client(args.scheduler, args.workers) as client:
-                    link = client.dashboard_link  # '' where the scheduler serves no HTTP
-                    if link and not args.quiet:
-                        tqdm.write(f"iqlsim sweep: Dask dashboard at {link}", file=sys.stderr)
-                    engine.run_on_dask(todo, on_outcome, client)
+            elif client is not None:
+                link = client.dashboard_link  # '' where the scheduler serves no HTTP
+                if link and not args.quiet:
+                    tqdm.write(f"iqlsim sweep: Dask dashboard at {link}", file=sys.stderr)
+                engine.run_on_dask(todo, on_outcome, client)
             else:
                 # Always worker processes, one even: a run that crashes its process is retried, not fatal.
                 engine.run_in_pool(todo, on_outcome, min(args.jobs or os.cpu_count() or 1, len(todo)))
