@@ -17,7 +17,7 @@ if [ ! -x .venv/bin/iqlsim ] || [ pyproject.toml -nt .venv/.installed ]; then
     .venv/bin/python -m pip install --quiet --upgrade pip
     # pip's "Collecting" lines show what it is fetching; its errors (stderr) pass unfiltered, and
     # with pipefail a failed install stops the script.
-    .venv/bin/python -m pip install --progress-bar off -e ".[test]" | { grep -E '^(Collecting|Successfully)' || true; }
+    .venv/bin/python -m pip install --progress-bar off -e ".[test]" | { grep --line-buffered -E '^(Collecting|Successfully)' || true; }
     step "[3/4] compiling the planner's numba kernels into their cache (once: about 7 s)"
     .venv/bin/python -m iqlsim.planner.precompile
     touch .venv/.installed
