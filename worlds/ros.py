@@ -205,8 +205,13 @@ def occupied_pixels(
     if pixels.ndim == 3:
         if pixels.shape[2] == 4:
             alpha_opaque = pixels[..., 3] >= full
-            pixels = pixels[..., :3]
-        # map_server averages the colour channels; their order does not matter for a mean.
+            if mode != "trinary":
+                pixels = pixels[..., :3]
+        # map_server averages the colour channels (their order does not matter for a mean) and,
+        # in trinary mode, the alpha channel with them, opaque counting as white: nav2 map_io's
+        # "to preserve existing behavior, average in alpha with color channels in Trinary mode"
+        # (nav2_map_server/src/map_io.cpp, loadMapFromFile, branch humble), as ROS 1 map_server
+        # did. A half-transparent white pixel is then free, a transparent black one occupied.
         shade = pixels.astype(np.float64).mean(axis=2) / full
     else:
         shade = pixels.astype(np.float64) / full
