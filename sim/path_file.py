@@ -2,10 +2,12 @@
 
 ``iqlsim path export`` writes a plan's waypoints as poses in the plan's frame (``map`` for a ROS
 import, ``grid`` for a native world; worlds/frames.py), each facing the next waypoint (the
-last one facing as the one before it), as ``nav_path`` (the YAML ``ros2 topic echo`` prints
-for a ``nav_msgs/msg/Path``, one document ending in ``---``) or ``csv`` (``x,y,yaw,frame_id``).
-``iqlsim simulate --path`` reads either back, or a CSV of ``x,y`` in metres from any other
-planner, and drives it. A point within ``SNAP_M`` of a cell's centre is taken as that centre,
+last one facing as the one before it), as ``nav_path`` (a ``nav_msgs/msg/Path`` as one plain
+YAML document, which ``yaml.safe_load`` and ``ros2 topic pub /plan nav_msgs/msg/Path "$(cat
+FILE)"`` read as it is), ``echo`` (the same message exactly as ``ros2 topic echo --full-length``
+prints it, ending in the ``---`` that closes each message there, which ``yaml.safe_load``
+refuses) or ``csv`` (``x,y,yaw,frame_id``). ``iqlsim simulate --path`` reads any of them back,
+or a CSV of ``x,y`` in metres from any other planner, and drives it. A point within ``SNAP_M`` of a cell's centre is taken as that centre,
 so that an exported plan drives exactly as the plan itself did (the frame's shift and turn
 would otherwise move it by a few units in the last place).
 """
@@ -17,6 +19,7 @@ import hashlib
 import io
 import itertools
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +31,7 @@ from iqlsim.worlds import World
 from iqlsim.worlds.frames import world_frame
 from iqlsim.worlds.inputs import InputError, decode_text, load_yaml_documents, read_bytes, shown
 
-FORMATS = ("nav_path", "csv")
+FORMATS = ("nav_path", "echo", "csv")
 SNAP_M = 1e-6
 MAX_POSES = 1_000_000
 """The most poses a path may have, whatever its length: a bound on memory alone (the reader's
@@ -55,7 +58,7 @@ def _yaws(points: np.ndarray) -> np.ndarray:
 
 
 def export_path(plan: dict, fmt: str) -> str:
-    """The text of a plan (a ``plan.json`` dict) as a ``nav_path`` YAML or a CSV."""
+    """The text of a plan (a ``plan.json`` dict) as a ``nav_path`` YAML, its ``echo`` form or a CSV."""
     if fmt not in FORMATS:
         raise SimError(f"unknown path format {fmt!r}: choose one of {', '.join(FORMATS)}")
     points = np.asarray(plan["waypoints_m"], dtype=float).reshape(-1, 2)
@@ -76,10 +79,19 @@ def export_path(plan: dict, fmt: str) -> str:
         }
         for (x, y), yaw in zip(points.tolist(), yaws.tolist())
     ]
+    # ros2 topic echo prints rosidl_runtime_py.message_to_yaml(msg) (yaml.dump of the fields in
+    # their message order, allow_unicode, width=sys.maxsize, block style) and then ends the
+    # message with "---" (ros2topic/verb/echo.py, end='---\n'). ros2 topic pub reads its values
+    # with yaml.safe_load, which takes one document only: the default form leaves the "---" out.
     text = yaml.dump(
-        {"header": header, "poses": poses}, Dumper=_PlainDumper, sort_keys=False, default_flow_style=False
+        {"header": header, "poses": poses},
+        Dumper=_PlainDumper,
+        sort_keys=False,
+        default_flow_style=False,
+        allow_unicode=True,
+        width=sys.maxsize,
     )
-    return text + "---\n"
+    return text + "---\n" if fmt == "echo" else text
 
 
 class _PlainDumper(yaml.SafeDumper):
@@ -206,12 +218,13 @@ def _read_nav_path(text: str, source: str) -> tuple[list[tuple[float, float]], s
         documents = [d for d in load_yaml_documents(text, source, "nav_path") if d is not None]
     except InputError as exc:
         raise SimError(
-            f"{exc.where}: {exc.message} ({exc.fix}; a path file is a nav_msgs/Path as 'ros2 topic echo' "
-            "prints it)"
+            f"{exc.where}: {exc.message} ({exc.fix}; a path file is a nav_msgs/Path in YAML, as 'iqlsim path "
+            "export' writes it or 'ros2 topic echo --full-length' prints it)"
         ) from None
     if len(documents) != 1:
         raise SimError(
-            f"{source}: holds {len(documents)} messages; give one nav_msgs/Path ('ros2 topic echo --once /plan')"
+            f"{source}: holds {len(documents)} messages; give one nav_msgs/Path "
+            "('ros2 topic echo --once --full-length /plan')"
         )
     message = documents[0]
     poses = message.get("poses") if isinstance(message, dict) else None
@@ -222,6 +235,11 @@ def _read_nav_path(text: str, source: str) -> tuple[list[tuple[float, float]], s
     points = []
     for index, item in enumerate(poses):
         where = f"{source}: poses[{index}]"
+        if item == "...":
+            raise SimError(
+                f"{where} is '...': 'ros2 topic echo' cut the path at {index} poses (echo it again with "
+                "--full-length)"
+            )
         try:
             position = item["pose"]["position"]
             points.append(
@@ -268,7 +286,7 @@ def read_path(path: str | Path, world: World) -> DrivenPath:
     except InputError as exc:
         raise SimError(str(exc)) from None
     is_yaml = "poses" in text[:4096] or text.lstrip().startswith(("header", "---"))
-    fmt = "nav_path" if is_yaml else "csv"
+    fmt = ("echo" if text.rstrip().endswith("---") else "nav_path") if is_yaml else "csv"
     if is_yaml and len(raw) > MAX_NAV_PATH_BYTES:
         raise SimError(
             f"{source}: a nav_path of {len(raw) / 2**20:.1f} MB, more than the {MAX_NAV_PATH_BYTES // 2**20} MB "

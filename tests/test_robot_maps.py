@@ -114,7 +114,7 @@ def test_the_four_robots_drive_both_paper_worlds(tmp_path, capsys, robot, world)
 
 
 @pytest.mark.physics
-@pytest.mark.parametrize("fmt", ["nav_path", "csv"])
+@pytest.mark.parametrize("fmt", ["nav_path", "echo", "csv"])
 @pytest.mark.parametrize("world_kind", ["native", "ros_yaw"])
 def test_export_then_simulate_path_reproduces_the_plans_own_simulation(tmp_path, fmt, world_kind):
     if world_kind == "native":
@@ -126,7 +126,7 @@ def test_export_then_simulate_path_reproduces_the_plans_own_simulation(tmp_path,
         assert world_frame(load_world(world)).yaw_rad == 1.0
     run_dir = tmp_path / "run"
     assert main(["run", "--world", world, "--algo", "cql", "--out", str(run_dir), "--quiet"]) == 0
-    exported = tmp_path / f"path.{'yaml' if fmt == 'nav_path' else 'csv'}"
+    exported = tmp_path / f"path.{'csv' if fmt == 'csv' else 'yaml'}"
     assert main(["path", "export", str(run_dir / "plan.json"), "--format", fmt, "--out", str(exported)]) == 0
     again = tmp_path / "again"
     assert main(["simulate", "--world", world, "--path", str(exported), "--out", str(again)]) == 0
@@ -136,13 +136,15 @@ def test_export_then_simulate_path_reproduces_the_plans_own_simulation(tmp_path,
     assert {k: v for k, v in first.items() if k != "plan"} == {k: v for k, v in second.items() if k != "path"}
 
 
-def test_a_nav_path_is_what_ros2_topic_echo_prints():
+def test_a_nav_path_is_a_nav_msgs_path_and_its_echo_form_what_ros2_topic_echo_prints():
     import yaml
 
     plan = {"waypoints_m": [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], "frame": {"frame_id": "map"}}
+    echo = export_path(plan, "echo")
+    assert echo.endswith("\n---\n") and "&" not in echo and "*" not in echo  # no YAML anchors
     text = export_path(plan, "nav_path")
-    assert text.endswith("\n---\n") and "&" not in text and "*" not in text  # no YAML anchors
-    message = yaml.safe_load(text.split("---")[0])
+    assert echo == text + "---\n" and not text.rstrip().endswith("---")
+    message = yaml.safe_load(text)
     assert message["header"]["frame_id"] == "map"
     poses = message["poses"]
     assert [p["header"]["frame_id"] for p in poses] == ["map"] * 3

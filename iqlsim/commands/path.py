@@ -50,7 +50,7 @@ def run_export(args: argparse.Namespace) -> int:
     return 0
 
 
-FORMATS = ("nav_path", "csv")
+FORMATS = ("nav_path", "echo", "csv")
 """:data:`sim.path_file.FORMATS`, named here so that building the parser loads no numpy
 (``tests/test_startup.py`` holds the two equal)."""
 
@@ -64,12 +64,20 @@ def register(subparsers) -> None:
         "export",
         help="write a plan's waypoints as poses (position, orientation, frame_id)",
         description="Write PLAN.json's waypoints as poses facing along the path, in the plan's frame: "
-        "nav_path (nav_msgs/Path as 'ros2 topic echo' prints it) or csv (x,y,yaw,frame_id). "
-        "'iqlsim simulate --path FILE' drives either, or any CSV of x,y in metres.",
+        "nav_path (a nav_msgs/Path as one YAML document: yaml.safe_load and "
+        "'ros2 topic pub /plan nav_msgs/msg/Path \"$(cat FILE)\"' read it as it is), echo (the same "
+        "message exactly as 'ros2 topic echo --full-length' prints it, ending in '---') or csv "
+        "(x,y,yaw,frame_id). 'iqlsim simulate --path FILE' drives any of them, or any CSV of x,y in metres.",
     )
     export.add_argument(
         "plan", metavar="PLAN.json", help="a plan.json written by 'iqlsim plan' or 'iqlsim run'"
     )
-    export.add_argument("--format", required=True, choices=FORMATS, help="nav_path (YAML) or csv")
+    export.add_argument(
+        "--format",
+        required=True,
+        choices=FORMATS,
+        help="nav_path (YAML that ros2 topic pub and yaml.safe_load read), echo (as ros2 topic echo prints it) "
+        "or csv",
+    )
     export.add_argument("--out", required=True, metavar="FILE", help="the file to write")
     export.set_defaults(func=run_export)
