@@ -33,6 +33,7 @@ COMMAND_MODULES = (
     "iqlsim.commands.report",
     "iqlsim.commands.path",
     "iqlsim.commands.sweep",
+    "iqlsim.commands.bag",
 )
 
 

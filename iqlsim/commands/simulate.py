@@ -45,6 +45,15 @@ EXIT_ROBOT_FAILED = 3
 the time limit); the outputs are written all the same. ``--allow-failure`` exits 0 instead."""
 
 
+def _add_bag(parser) -> None:
+    parser.add_argument(
+        "--bag",
+        action="store_true",
+        help="also write the run as a rosbag2 for RViz and Foxglove: bag/metadata.yaml and bag/bag.mcap "
+        "(as 'iqlsim bag' writes it; needs the optional 'ros' extra, docs/ros.md)",
+    )
+
+
 def _add_allow_failure(parser) -> None:
     parser.add_argument(
         "--allow-failure",
@@ -89,6 +98,7 @@ def register(subparsers) -> None:
         "--out", required=True, type=Path, help="folder for sim.json, trace.csv and the pictures"
     )
     simulate.add_argument("--video", action="store_true", help=f"also write {VIDEO_FILE} (top view, slower)")
+    _add_bag(simulate)
     add_quiet_option(simulate)
     _add_allow_failure(simulate)
     add_world_scale_option(simulate)
@@ -115,6 +125,7 @@ def register(subparsers) -> None:
         "--out", required=True, type=Path, help="folder for plan.json, sim.json and the pictures"
     )
     run.add_argument("--video", action="store_true", help=f"also write {VIDEO_FILE} (top view, slower)")
+    _add_bag(run)
     add_quiet_option(run)
     _add_allow_failure(run)
     add_world_scale_option(run)
@@ -131,6 +142,7 @@ def simulate_to_dir(
     video: bool = False,
     command: str = "iqlsim simulate",
     quiet: bool = False,
+    bag: bool = False,
 ) -> dict:
     """Run the physics on a checked plan and write every output to ``out_dir``; returns sim.json's
     dict. Progress (the simulated seconds driven, the video's frames) goes to stderr unless
@@ -153,6 +165,10 @@ def simulate_to_dir(
     check_outputs(
         out_dir, (*OUTPUT_FILES, *((VIDEO_FILE,) if video else ()))
     )  # before the work, not after it
+    if bag:
+        from iqlsim.commands.bag import check_run_bag
+
+        check_run_bag(out_dir)
     with CountProgress(command, "driving in pybullet", None, "s simulated", quiet) as driving:
         run = simulate(world, plan.waypoints_m, config, on_time=lambda seconds: driving.set(int(seconds)))
     frame = world_frame(world)  # what the outputs' coordinates are measured in
@@ -176,6 +192,12 @@ def simulate_to_dir(
         "torque.png": torque_figure(run.trace, config, caption[:2]),  # the world, the planner, the robot
         "clearance.png": clearance_figure(run.trace, config, caption[:2]),
     }
+    if bag:  # made from trace.csv's own text, so that 'iqlsim bag' on this folder gives the same bytes
+        from iqlsim.commands.bag import bag_files, bag_run
+        from iqlsim.sim.bag import parse_trace_csv
+
+        trace = parse_trace_csv(encoded["trace.csv"].decode("utf-8"), str(out_dir / "trace.csv"))
+        encoded.update(bag_files(bag_run(world, frame, plan.waypoints_m, config, trace)))
     if video:
         with CountProgress(command, f"drawing {VIDEO_FILE}", None, "frames", quiet) as frames:
             encoded[VIDEO_FILE] = encode_video(world, config, plan.waypoints_m, run.trace, frames.set)
@@ -311,7 +333,9 @@ def run_simulate(args: argparse.Namespace) -> int:
         check_waypoint_count(world, len(plan.waypoints), str(args.plan), plan.state)
         check_plan_fits(world, config, plan.waypoints, str(args.plan))
     check_out_dir(args.out)
-    document = simulate_to_dir(world, plan, config, args.out, video=args.video, quiet=args.quiet)
+    document = simulate_to_dir(
+        world, plan, config, args.out, video=args.video, quiet=args.quiet, bag=args.bag
+    )
     print(_summary(document, args.out))
     return _exit_code(document, args)
 
@@ -327,13 +351,17 @@ def run_plan_and_simulate(args: argparse.Namespace) -> int:
     config.check_world(world)
     planner_config = planner_config_from_args(args)
     check_out_dir(args.out)
+    if args.bag:  # before the training, not after it
+        from iqlsim.commands.bag import check_run_bag
+
+        check_run_bag(args.out)
     record = plan_with_progress(
         "iqlsim run", world, args.algo, args.seed, planner_config, args.out, args.quiet, robot=config
     )
     print(describe(record))
     check_plan_found(record)  # nothing to drive: exit 4, plan.json written and marked
     plan = read_plan(args.out / "plan.json", world)
-    document = simulate_to_dir(world, plan, config, args.out, args.video, "iqlsim run", args.quiet)
+    document = simulate_to_dir(world, plan, config, args.out, args.video, "iqlsim run", args.quiet, args.bag)
     print(_summary(document, args.out))
     warn_unconverged("iqlsim run", record)
     return _exit_code(document, args)

@@ -1,0 +1,347 @@
+"""``iqlsim bag RUN_DIR --out FILE.mcap|DIR``: a driven run as a rosbag2 for RViz and Foxglove.
+
+The bag is made by :mod:`sim.bag` (the optional ``ros`` extra) from what the run folder holds:
+``sim.json`` (the robot, the frame, which plan or path was driven), ``trace.csv`` (every
+pose, speed, torque and clearance) and the plan or path file ``sim.json`` names (checked by its
+SHA-256), on the world it names (or ``--world``). ``simulate --bag`` and ``run --bag`` write
+the same bag into their ``--out`` as ``bag/`` with the other outputs.
+
+Outputs appear whole or not at all: a bag is written into a temporary sibling of ``--out`` and
+renamed into place. Everything is checked before the first byte is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from iqlsim.commands.common import add_world_scale_option
+from iqlsim.errors import UsageError
+
+if TYPE_CHECKING:
+    from iqlsim.sim.bag import BagRun
+    from iqlsim.sim.config import SimConfig
+    from iqlsim.worlds import World
+    from iqlsim.worlds.frames import Frame
+
+FORMATS = ("mcap", "sqlite3")
+""":data:`sim.bag.STORAGES`, named here so that building the parser loads no numpy."""
+RUN_BAG = "bag"
+"""The folder ``simulate --bag`` writes into its ``--out``: ``bag/metadata.yaml`` and ``bag/bag.mcap``."""
+MAX_SIM_JSON_BYTES = 64 * 1024 * 1024
+MAX_TRACE_BYTES = 1 << 30
+"""A trace of a million rows (the longest run a path allows) is about 150 MB; a GiB is no trace."""
+NOT_A_RUN = "give the --out folder of 'iqlsim simulate' or 'iqlsim run'"
+
+
+def register(subparsers) -> None:
+    bag = subparsers.add_parser(
+        "bag",
+        help="a driven run as a rosbag2 (MCAP or sqlite3) for RViz and Foxglove (needs the 'ros' extra)",
+        description="Write RUN_DIR (the --out of 'iqlsim simulate' or 'iqlsim run') as a rosbag2: /map, "
+        "/global_costmap/costmap, /plan, /odom, /tf, /tf_static, /joint_states, /clearance and /footprint, "
+        "stamped with the simulated time (docs/ros.md). Needs the optional 'ros' extra: "
+        'pip install "iqlsim[ros]"; no ROS installation.',
+    )
+    bag.add_argument(
+        "run_dir", metavar="RUN_DIR", type=Path, help="a run folder (holding sim.json and trace.csv)"
+    )
+    bag.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        help="FILE.mcap: one MCAP file (Foxglove opens it); any other name: a rosbag2 folder of metadata.yaml "
+        "and the storage file ('ros2 bag play DIR')",
+    )
+    bag.add_argument(
+        "--format",
+        choices=FORMATS,
+        default="mcap",
+        help="the rosbag2 folder's storage (default: mcap; a FILE.mcap is always mcap)",
+    )
+    bag.add_argument(
+        "--world",
+        help="the world file the run drove on (default: the one sim.json names, as it was given then)",
+    )
+    add_world_scale_option(bag)
+    bag.set_defaults(func=run_bag)
+
+
+# -- the run folder -----------------------------------------------------------------------------
+def _read_json(path: Path, what: str) -> dict:
+    from iqlsim.sim.errors import SimError
+    from iqlsim.worlds.inputs import InputError, load_json, read_bytes
+
+    try:
+        data = load_json(
+            read_bytes(path, what, MAX_SIM_JSON_BYTES, missing=NOT_A_RUN), str(path), what, NOT_A_RUN
+        )
+    except InputError as exc:
+        raise SimError(str(exc)) from None
+    if not isinstance(data, dict):
+        raise SimError(f"{path}: not a {what} (a JSON object) ({NOT_A_RUN})")
+    return data
+
+
+def _run_document(run_dir: Path) -> dict:
+    from iqlsim.sim.errors import SimError
+
+    if not run_dir.is_dir():
+        what = "no such folder" if not run_dir.exists() else "not a folder"
+        raise SimError(f"{run_dir}: {what} ({NOT_A_RUN})")
+    if not (run_dir / "sim.json").exists():
+        raise SimError(f"{run_dir}: not a run folder, it has no sim.json ({NOT_A_RUN})")
+    document = _read_json(run_dir / "sim.json", "sim.json")
+    keys = ("config", "frame", "world")
+    missing = [key for key in keys if not isinstance(document.get(key), dict)]
+    if missing or not isinstance(document.get("plan", document.get("path")), dict):
+        lacks = ", ".join(missing) or "plan or path"
+        raise SimError(f"{run_dir / 'sim.json'}: not the sim.json of a run: it lacks {lacks} ({NOT_A_RUN})")
+    return document
+
+
+def _config(document: dict, source: Path) -> SimConfig:
+    from iqlsim.sim.config import SimConfig
+    from iqlsim.sim.errors import SimError
+
+    try:
+        return SimConfig(**document["config"]).validate()
+    except TypeError as exc:
+        raise SimError(
+            f"{source}: its config does not match this version's SimConfig ({exc}): simulate the run again"
+        ) from None
+
+
+def _world(document: dict, args: argparse.Namespace, run_dir: Path) -> World:
+    """The world the run drove on: ``--world``, else the file sim.json names (a bundled world as
+    ``worlds/NAME.yaml``, wherever this checkout is)."""
+    from iqlsim.worlds import resolve_world
+    from iqlsim.worlds.world import bundled_world_names
+
+    if args.world:
+        return resolve_world(args.world)
+    recorded = document["world"].get("file")
+    name = document["world"].get("name")
+    if not isinstance(recorded, str) or not recorded:
+        raise UsageError(f"{run_dir / 'sim.json'} names no world file: give it with --world")
+    path = Path(recorded)
+    if not path.exists():
+        bundled = (
+            path.parent == Path("worlds") and path.suffix == ".yaml" and path.stem in bundled_world_names()
+        )
+        if bundled:
+            return resolve_world(path.stem)
+        beside = run_dir / path.name
+        if beside.exists():
+            return resolve_world(str(beside))
+        raise UsageError(
+            f"{run_dir / 'sim.json'}: the run drove on {recorded} (world '{name}'), which is not there from "
+            "here: give it with --world FILE"
+        )
+    return resolve_world(recorded)
+
+
+def _recorded_file(run_dir: Path, entry: dict, default_name: str | None, what: str) -> Path:
+    """The plan or path file sim.json names, found by its SHA-256: in the run folder, or where
+    it was when the run was made."""
+    from iqlsim.sim.errors import SimError
+
+    recorded = entry.get("file")
+    digest = entry.get("sha256")
+    candidates = []
+    if default_name:
+        candidates.append(run_dir / default_name)
+    if isinstance(recorded, str) and recorded:
+        candidates += [Path(recorded), run_dir / Path(recorded).name]
+    for candidate in dict.fromkeys(candidates):
+        try:
+            if candidate.is_file() and hashlib.sha256(candidate.read_bytes()).hexdigest() == digest:
+                return candidate
+        except OSError:
+            continue
+    raise SimError(
+        f"{run_dir / 'sim.json'}: the {what} it drove ({recorded}, SHA-256 {str(digest)[:12]}...) is not in "
+        f"{run_dir} nor where it was, unchanged: put it back, or simulate again"
+    )
+
+
+def _sized_world(world: World, cell_size, config: SimConfig) -> World:
+    from iqlsim.sim.fit import scaled
+
+    return scaled(world, cell_size, config)
+
+
+def read_run(run_dir: Path, args: argparse.Namespace) -> BagRun:
+    """Everything :func:`sim.bag.write_bag` needs, read from ``run_dir`` and checked."""
+    from iqlsim.sim.bag import parse_trace_csv
+    from iqlsim.sim.errors import SimError
+    from iqlsim.worlds.frames import world_frame
+    from iqlsim.worlds.inputs import InputError, read_text
+
+    document = _run_document(run_dir)
+    config = _config(document, run_dir / "sim.json")
+    try:
+        trace_text = read_text(run_dir / "trace.csv", "trace", MAX_TRACE_BYTES, missing=NOT_A_RUN)
+    except InputError as exc:
+        raise SimError(str(exc)) from None
+    trace = parse_trace_csv(trace_text, str(run_dir / "trace.csv"))
+    world = _world(document, args, run_dir)
+    cell_size = args.cell_size
+    if "plan" in document:
+        from iqlsim.sim.plan_file import read_plan
+
+        plan_file = _recorded_file(run_dir, document["plan"], "plan.json", "plan")
+        if cell_size is None:
+            made = _read_json(plan_file, "plan").get("cell_size_m")
+            if isinstance(made, (int, float)) and not isinstance(made, bool) and made != world.cell_size_m:
+                cell_size = float(made)
+        world = _sized_world(world, cell_size, config)
+        waypoints = read_plan(plan_file, world).waypoints_m
+    else:
+        from iqlsim.sim.path_file import read_path
+
+        world = _sized_world(world, cell_size, config)
+        waypoints = read_path(_recorded_file(run_dir, document["path"], None, "path"), world).waypoints_m
+    frame = world_frame(world)
+    if frame.to_dict() != document["frame"] or trace.frame_id != frame.frame_id:
+        raise SimError(
+            f"{run_dir}: the run is in frame {document['frame'].get('frame_id')!r} at "
+            f"{document['frame'].get('grid_origin')}, but world '{world.name}' ({world.source}) is in "
+            f"{frame.frame_id!r} at {[frame.x_m, frame.y_m, frame.yaw_rad]}: give the world it drove on with --world"
+        )
+    return bag_run(world, frame, waypoints, config, trace)
+
+
+def bag_run(world: World, frame: Frame, waypoints_grid_m, config: SimConfig, trace) -> BagRun:
+    """A :class:`sim.bag.BagRun` of a run: the waypoints (in the grid's frame, as plans and
+    paths hold them) put in the run's frame, and what the bag's custom data records."""
+    from iqlsim.sim.bag import BagRun
+    from iqlsim.worlds.world import portable_source
+
+    about = {
+        "iqlsim.world": world.name,
+        "iqlsim.world_file": portable_source(world.source),
+        "iqlsim.cell_size_m": repr(float(world.cell_size_m)),
+        "iqlsim.robot": config.robot,
+        "iqlsim.frame": frame.frame_id,
+        "iqlsim.grid_origin": json.dumps([frame.x_m, frame.y_m, frame.yaw_rad]),
+    }
+    return BagRun(world, frame, frame.points_out(waypoints_grid_m), config, trace, about)
+
+
+# -- writing ------------------------------------------------------------------------------------
+def is_single_file(out: Path) -> bool:
+    return out.suffix.lower() == ".mcap"
+
+
+def check_bag_out(out: Path, storage: str) -> None:
+    """Refuse, before any work, an ``--out`` the bag cannot replace: a FILE.mcap with another
+    storage, a file or special file where a folder goes, a folder where the file goes, or a
+    folder holding anything but a bag."""
+    from iqlsim.io import check_out_dir, check_outputs
+
+    check_out_dir(out.parent if str(out.parent) else Path("."))
+    if is_single_file(out):
+        if storage != "mcap":
+            raise UsageError(
+                f"--out {out}: a .mcap file holds MCAP storage, not {storage} (give a folder for --format {storage})"
+            )
+        if out.is_dir():
+            raise UsageError(
+                f"--out {out} is a folder: give a file name ending .mcap, or a folder name without it"
+            )
+        check_outputs(out.parent, [out.name])  # a pipe or a device is never replaced
+        return
+    if os.path.lexists(out) and not out.is_dir():
+        check_outputs(out.parent, [out.name])
+        raise UsageError(f"--out {out} is a file: give a folder for the bag (or FILE.mcap for one MCAP file)")
+    if out.is_dir():
+        held = sorted(p.name for p in out.iterdir())
+        if held and "metadata.yaml" not in held:
+            raise UsageError(
+                f"--out {out} is a folder holding other files ({', '.join(held[:3])}...), not a bag: "
+                "choose another --out"
+            )
+
+
+def write_bag_out(run: BagRun, out: Path, storage: str) -> dict[str, int]:
+    """Write the bag to ``out`` whole or not at all (a temporary sibling, then a rename); an old
+    bag there is replaced."""
+    from iqlsim.sim.bag import write_bag
+
+    check_bag_out(out, storage)
+    parent = out.parent if str(out.parent) else Path(".")
+    parent.mkdir(parents=True, exist_ok=True)
+    # The bag's own name inside the temporary folder is the final one (rosbag2 records the
+    # storage file's name in the metadata), so renaming changes no byte.
+    temporary = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
+    try:
+        made = temporary / (out.stem if is_single_file(out) else out.name)
+        counts = write_bag(made, run, storage)
+        if is_single_file(out):
+            os.replace(made / f"{made.name}.mcap", out)
+        else:
+            old = None
+            if out.is_dir():
+                old = temporary / "old"
+                os.rename(out, old)
+            try:
+                os.rename(made, out)
+            except BaseException:
+                if old is not None:
+                    os.rename(old, out)
+                raise
+        return counts
+    finally:
+        shutil.rmtree(temporary, ignore_errors=True)
+
+
+def bag_files(run: BagRun) -> dict[str, bytes]:
+    """The MCAP bag of ``run`` as ``simulate --bag`` writes it into its ``--out``, as bytes
+    ({``bag/metadata.yaml``, ``bag/bag.mcap``}), for the one atomic set of the run's outputs."""
+    from iqlsim.sim.bag import write_bag
+
+    with tempfile.TemporaryDirectory(prefix="iqlsim-bag-") as folder:
+        made = Path(folder) / RUN_BAG
+        write_bag(made, run, "mcap")
+        return {
+            f"{RUN_BAG}/{name}": (made / name).read_bytes() for name in ("metadata.yaml", f"{RUN_BAG}.mcap")
+        }
+
+
+def summary(counts: dict[str, int]) -> str:
+    rows = max(counts.get("/odom", 0), 0)
+    return f"{sum(counts.values()):,} messages on {len(counts)} topics ({rows:,} trace rows)"
+
+
+def run_bag(args: argparse.Namespace) -> int:
+    from iqlsim.sim.bag import require_rosbags
+
+    out = Path(args.out)
+    require_rosbags()  # one line saying how to install it, before anything is read
+    check_bag_out(out, args.format)
+    run = read_run(Path(args.run_dir), args)
+    counts = write_bag_out(run, out, args.format)
+    size = out.stat().st_size if out.is_file() else sum(p.stat().st_size for p in out.iterdir())
+    print(f"wrote {out}: {summary(counts)}, {size / 1024:.0f} KiB, {args.format} storage, frame 'map'")
+    return 0
+
+
+def check_run_bag(out_dir: Path) -> None:
+    """What ``simulate --bag`` checks before the physics: the ``ros`` extra is installed, and
+    ``OUT/bag`` is a folder or nothing (its two files are checked with the run's others)."""
+    from iqlsim.io import check_outputs
+    from iqlsim.sim.bag import require_rosbags
+
+    require_rosbags()
+    folder = Path(out_dir) / RUN_BAG
+    if os.path.lexists(folder) and not folder.is_dir():
+        check_outputs(out_dir, [RUN_BAG])
+        raise UsageError(f"{folder} is a file, where --bag writes a folder: move it, or choose another --out")
+    check_outputs(folder, ("metadata.yaml", f"{RUN_BAG}.mcap"))
