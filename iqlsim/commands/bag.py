@@ -137,9 +137,9 @@ def _world(document: dict, args: argparse.Namespace, run_dir: Path) -> World:
         )
         if bundled:
             return resolve_world(path.stem)
-        beside = run_dir / path.name
-        if beside.exists():
-            return resolve_world(str(beside))
+        for beside in (run_dir / path.name, run_dir.parent / path.name):  # the run moved with its world
+            if beside.is_file():
+                return resolve_world(str(beside))
         raise UsageError(
             f"{run_dir / 'sim.json'}: the run drove on {recorded} (world '{name}'), which is not there from "
             "here: give it with --world FILE"
@@ -220,13 +220,12 @@ def read_run(run_dir: Path, args: argparse.Namespace) -> BagRun:
 
 def bag_run(world: World, frame: Frame, waypoints_grid_m, config: SimConfig, trace) -> BagRun:
     """A :class:`sim.bag.BagRun` of a run: the waypoints (in the grid's frame, as plans and
-    paths hold them) put in the run's frame, and what the bag's custom data records."""
+    paths hold them) put in the run's frame, and what the bag's custom data records (nothing
+    that names a place on this machine, so that the same run gives the same bytes anywhere)."""
     from iqlsim.sim.bag import BagRun
-    from iqlsim.worlds.world import portable_source
 
     about = {
         "iqlsim.world": world.name,
-        "iqlsim.world_file": portable_source(world.source),
         "iqlsim.cell_size_m": repr(float(world.cell_size_m)),
         "iqlsim.robot": config.robot,
         "iqlsim.frame": frame.frame_id,
