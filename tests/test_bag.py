@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 pytest.importorskip("rosbags")
 
@@ -53,9 +54,13 @@ def tb3_run(tmp_path_factory):
 
 
 def _trace(run: Path) -> dict[str, np.ndarray]:
+    return _trace_in(run, "map")
+
+
+def _trace_in(run: Path, frame_id: str) -> dict[str, np.ndarray]:
     with open(run / "trace.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
-    assert {row["frame_id"] for row in rows} == {"map"}
+    assert {row["frame_id"] for row in rows} == {frame_id}
     return {key: np.array([float(row[key]) for row in rows]) for key in rows[0] if key != "frame_id"}
 
 
@@ -284,6 +289,30 @@ def test_the_committed_example_is_what_its_commands_make(tb3_run, tmp_path):
     assert len(committed) < 200 * 1024
 
 
+def test_a_native_world_driven_from_a_path_file_bags_in_its_grid_frame_named_map(tmp_path):
+    plan = tmp_path / "p"
+    assert main(["plan", "--world", "two_walls", "--algo", "shortest", "--out", str(plan), "--quiet"]) == 0
+    path = tmp_path / "path.csv"
+    assert main(["path", "export", str(plan / "plan.json"), "--format", "csv", "--out", str(path)]) == 0
+    run = tmp_path / "s"
+    args = ["simulate", "--world", "two_walls", "--path", str(path), "--out", str(run), "--bag", "--quiet"]
+    assert main(args) == 0
+    assert main(["bag", str(run), "--out", str(tmp_path / "again" / "bag")]) == 0
+    assert (tmp_path / "again" / "bag" / "bag.mcap").read_bytes() == (run / "bag" / "bag.mcap").read_bytes()
+    messages, _, _ = _read(run / "bag")
+    (grid,) = messages["/map"]
+    origin = grid.info.origin.position
+    assert (grid.header.frame_id, origin.x, origin.y) == ("map", 0.0, 0.0)  # the grid's corner
+    with open(path, newline="") as handle:
+        points = [[float(row["x"]), float(row["y"])] for row in csv.DictReader(handle)]
+    (driven,) = messages["/plan"]
+    assert [[p.pose.position.x, p.pose.position.y] for p in driven.poses] == points
+    trace = _trace_in(run, "grid")
+    assert [m.pose.pose.position.x for m in messages["/odom"]] == trace["x"].tolist()
+    metadata = yaml.safe_load((run / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert metadata["custom_data"]["iqlsim.frame"] == "grid" and metadata["version"] == 9
+
+
 def _one_line(capsys) -> str:
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
@@ -301,6 +330,8 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tb3_run, tmp_path, cap
     assert "invalid choice: 'rosbag1'" in _one_line(capsys) and not out.exists()
     assert main(["bag", str(run), "--out", str(out), "--format", "sqlite3"]) == 2
     assert "a .mcap file holds MCAP storage" in _one_line(capsys) and not out.exists()
+    assert main(["bag", str(run), "--out", str(tmp_path / "x.db3"), "--format", "sqlite3"]) == 2
+    assert "give a folder name" in _one_line(capsys) and not (tmp_path / "x.db3").exists()
     fifo = tmp_path / "pipe.mcap"
     os.mkfifo(fifo)
     assert main(["bag", str(run), "--out", str(fifo)]) == 2

@@ -257,6 +257,11 @@ def check_bag_out(out: Path, storage: str) -> None:
             )
         check_outputs(out.parent, [out.name])  # a pipe or a device is never replaced
         return
+    if out.suffix.lower() == ".db3":
+        raise UsageError(
+            f"--out {out}: rosbag2 reads a sqlite3 bag as a folder (metadata.yaml beside the .db3): give a "
+            "folder name, without .db3"
+        )
     if os.path.lexists(out) and not out.is_dir():
         check_outputs(out.parent, [out.name])
         raise UsageError(f"--out {out} is a file: give a folder for the bag (or FILE.mcap for one MCAP file)")
