@@ -354,6 +354,29 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tb3_run, tmp_path, cap
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left behind
 
 
+def test_an_interrupted_bag_leaves_the_old_one_whole_and_no_temporary(tb3_run, tmp_path, monkeypatch):
+    import iqlsim.sim.bag as bag
+
+    _, run = tb3_run
+    folder, single = tmp_path / "bag", tmp_path / "one.mcap"
+    for out in (folder, single):
+        assert main(["bag", str(run), "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}, single.read_bytes()
+    every = bag.messages
+
+    def cut_short(run_, store):
+        for k, item in enumerate(every(run_, store)):
+            if k == 500:
+                raise KeyboardInterrupt  # Ctrl-C (or SIGTERM, which the CLI turns into it) mid-write
+            yield item
+
+    monkeypatch.setattr(bag, "messages", cut_short)
+    for out in (folder, single, tmp_path / "new.mcap"):
+        assert main(["bag", str(run), "--out", str(out)]) == 130
+    assert ({p.name: p.read_bytes() for p in folder.iterdir()}, single.read_bytes()) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bag", "one.mcap"]
+
+
 def test_without_the_ros_extra_it_says_how_to_install_it(tb3_run, tmp_path, capsys, monkeypatch):
     _, run = tb3_run
     for name in [m for m in sys.modules if m == "rosbags" or m.startswith("rosbags.")]:
