@@ -45,8 +45,12 @@ INSTALL_HINT = 'pip install "iqlsim[ros]"'
 """What a user without the ``ros`` extra is told to run."""
 
 STORAGES = ("mcap", "sqlite3")
-ROSBAG2_VERSION = 9
-"""The rosbag2 metadata version written: Jazzy's (QoS profiles as YAML mappings)."""
+DISTROS = {"jazzy": 9, "humble": 8}
+"""The ROS 2 distribution a bag is written for, and the rosbag2 metadata version that gives:
+Jazzy's own 9 (QoS profiles as YAML mappings, policies by name); for Humble 8, the newest
+whose QoS profiles are one YAML string with the policies as numbers, which is what Humble's
+reader parses (it writes 5; 6 to 8 add fields it does not read). The message definitions and
+their type hashes come from that distribution's type store."""
 
 MAP_FRAME, ODOM_FRAME, BASE_FRAME, FOOTPRINT_FRAME = "map", "odom", "base_link", "base_footprint"
 WHEEL_JOINTS = ("wheel_left_joint", "wheel_right_joint")
@@ -166,7 +170,10 @@ def _rosbags():
         "Writer": Writer,
         "CompressionFormat": CompressionFormat,
         "CompressionMode": CompressionMode,
-        "typestore": get_typestore(Stores.ROS2_JAZZY),
+        "typestores": {
+            "jazzy": lambda: get_typestore(Stores.ROS2_JAZZY),
+            "humble": lambda: get_typestore(Stores.ROS2_HUMBLE),
+        },
     }
 
 
@@ -347,19 +354,22 @@ def _depth(topic: str) -> int:
     return 1 if topic in LATCHED else TF_DEPTH if topic == "/tf" else DEFAULT_DEPTH
 
 
-def write_bag(path: str | Path, run: BagRun, storage: str = "mcap") -> dict[str, int]:
+def write_bag(path: str | Path, run: BagRun, storage: str = "mcap", distro: str = "jazzy") -> dict[str, int]:
     """Write ``run`` as a new rosbag2 folder ``path`` (which must not exist: the caller writes
     into a temporary place and renames); returns the message count of each topic.
 
     MCAP chunks are zstd-compressed (Foxglove, the mcap tools and rosbag2's MCAP plugin read
-    them); sqlite3 storage is written plain, as rosbag2 writes it by default.
+    them); sqlite3 storage is written plain, as rosbag2 writes it by default. ``distro``
+    (:data:`DISTROS`) chooses the metadata version and the message definitions.
     """
     if storage not in STORAGES:
         raise SimError(f"unknown bag storage {storage!r} (choose one of: {', '.join(STORAGES)})")
+    if distro not in DISTROS:
+        raise SimError(f"unknown ROS 2 distribution {distro!r} (choose one of: {', '.join(DISTROS)})")
     lib = _rosbags()
-    store = lib["typestore"]
+    store = lib["typestores"][distro]()
     plugin = lib["StoragePlugin"].MCAP if storage == "mcap" else lib["StoragePlugin"].SQLITE3
-    writer = lib["Writer"](Path(path), version=ROSBAG2_VERSION, storage_plugin=plugin)
+    writer = lib["Writer"](Path(path), version=DISTROS[distro], storage_plugin=plugin)
     if storage == "mcap":
         writer.set_compression(lib["CompressionMode"].STORAGE, lib["CompressionFormat"].ZSTD)
     for key, value in sorted(run.about.items()):

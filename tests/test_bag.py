@@ -273,6 +273,35 @@ def test_the_same_run_gives_the_same_bytes_in_every_storage_and_simulate_bag_is_
     assert sorted(p.name for p in again.iterdir()) == ["bag.db3", "metadata.yaml"]
 
 
+def test_for_humble_the_qos_profiles_are_the_yaml_string_of_numbers_its_reader_parses(tb3_run, tmp_path):
+    _, run = tb3_run
+    out = tmp_path / "humble"
+    assert main(["bag", str(run), "--out", str(out), "--distro", "humble"]) == 0
+    metadata = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert metadata["version"] == 8
+    for topic in metadata["topics_with_message_count"]:
+        (profile,) = yaml.safe_load(topic["topic_metadata"]["offered_qos_profiles"])  # a string of YAML
+        latched = topic["topic_metadata"]["name"] in ONCE
+        # rmw's numbers: reliable 1, keep last 1, transient local 1 / volatile 2
+        assert (profile["reliability"], profile["history"], profile["durability"]) == (
+            1,
+            1,
+            1 if latched else 2,
+        )
+    messages, _, _ = _read(out)
+    assert {topic: len(found) for topic, found in messages.items()} == {
+        **dict.fromkeys(ONCE, 1),
+        **dict.fromkeys(PER_ROW, len(_trace(run)["t"])),
+    }
+
+
+def test_the_parsers_copies_of_the_choices_are_the_bag_modules():
+    from iqlsim.commands import bag as command
+    from iqlsim.sim import bag
+
+    assert command.FORMATS == bag.STORAGES and command.DISTROS == tuple(bag.DISTROS)
+
+
 def test_the_committed_example_is_what_its_commands_make(tb3_run, tmp_path):
     # docs/ros.md gives the commands; the fixture ran them (its world file lives elsewhere,
     # which the bag does not record).

@@ -32,6 +32,8 @@ if TYPE_CHECKING:
 
 FORMATS = ("mcap", "sqlite3")
 """:data:`sim.bag.STORAGES`, named here so that building the parser loads no numpy."""
+DISTROS = ("jazzy", "humble")
+"""The keys of :data:`sim.bag.DISTROS` (tests/test_bag.py holds the two equal)."""
 RUN_BAG = "bag"
 """The folder ``simulate --bag`` writes into its ``--out``: ``bag/metadata.yaml`` and ``bag/bag.mcap``."""
 MAX_SIM_JSON_BYTES = 64 * 1024 * 1024
@@ -64,6 +66,13 @@ def register(subparsers) -> None:
         choices=FORMATS,
         default="mcap",
         help="the rosbag2 folder's storage (default: mcap; a FILE.mcap is always mcap)",
+    )
+    bag.add_argument(
+        "--distro",
+        choices=DISTROS,
+        default="jazzy",
+        help="the ROS 2 distribution to replay it in: jazzy (default; also read by later ones) or humble "
+        "(the metadata Humble's rosbag2 reads; docs/ros.md)",
     )
     bag.add_argument(
         "--world",
@@ -274,7 +283,7 @@ def check_bag_out(out: Path, storage: str) -> None:
             )
 
 
-def write_bag_out(run: BagRun, out: Path, storage: str) -> dict[str, int]:
+def write_bag_out(run: BagRun, out: Path, storage: str, distro: str = "jazzy") -> dict[str, int]:
     """Write the bag to ``out`` whole or not at all (a temporary sibling, then a rename); an old
     bag there is replaced."""
     from iqlsim.sim.bag import write_bag
@@ -287,7 +296,7 @@ def write_bag_out(run: BagRun, out: Path, storage: str) -> dict[str, int]:
     temporary = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
     try:
         made = temporary / (out.stem if is_single_file(out) else out.name)
-        counts = write_bag(made, run, storage)
+        counts = write_bag(made, run, storage, distro)
         if is_single_file(out):
             os.replace(made / f"{made.name}.mcap", out)
         else:
@@ -331,9 +340,11 @@ def run_bag(args: argparse.Namespace) -> int:
     require_rosbags()  # one line saying how to install it, before anything is read
     check_bag_out(out, args.format)
     run = read_run(Path(args.run_dir), args)
-    counts = write_bag_out(run, out, args.format)
+    counts = write_bag_out(run, out, args.format, args.distro)
     size = out.stat().st_size if out.is_file() else sum(p.stat().st_size for p in out.iterdir())
-    print(f"wrote {out}: {summary(counts)}, {size / 1024:.0f} KiB, {args.format} storage, frame 'map'")
+    print(
+        f"wrote {out}: {summary(counts)}, {size / 1024:.0f} KiB, {args.format} storage for ROS 2 {args.distro.title()}, frame 'map'"
+    )
     return 0
 
 
