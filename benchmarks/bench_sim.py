@@ -1,17 +1,24 @@
-"""How fast the physics check runs: real-time factor against world size, and the cost of each picture.
+"""How fast the physics check runs: real-time factor against world size, against a bare pybullet
+loop, and the cost of each picture.
 
     .venv/bin/python benchmarks/bench_sim.py [--repeats 3] [--big-repeats 1] [--sizes 20,64,128,256]
 
-The real-time factor is simulated seconds per wall-clock second of ``sim.runner.simulate``
-driving the exact shortest path (the planner's Dijkstra reference), with everything a real run
-does: 240 Hz physics, the PD follower, contact checks at every physics step and a clearance
-query at every control step. No video, no snapshots. It is measured on each bundled paper world
-and on random worlds of 10 % obstacle density (``worlds.generate.random_world``, seed 0, 0.5 m
-cells like the paper worlds, so the 0.2 m robot fits every free cell) of growing size, with the
-number of static bodies and box shapes the scene is built from. Beside it, the same seconds of
-bare ``stepSimulation`` show what the Python around the physics costs, and the CPU time of the run
-what it costs when it has a core to itself (the machine may be shared).
-Each figure is the best of ``--repeats`` runs (``--big-repeats`` for worlds of 128 cells or more).
+The real-time factor is simulated seconds per second of ``sim.runner.simulate`` driving the exact
+shortest path (the planner's Dijkstra reference), with everything a real run does: 240 Hz
+physics, the PD follower, contact checks at every physics step and a clearance query at every
+control step. No video, no snapshots. It is measured on each bundled paper world and on random
+worlds of 10 % obstacle density (``worlds.generate.random_world``, seed 0, 0.5 m cells like the
+paper worlds, so the 0.2 m robot fits every free cell) of growing size, with the number of
+static bodies and box shapes the scene is built from.
+
+Beside it, the bare loop: the same robot in the same scene at the same time step, driven by
+nothing but ``setJointMotorControlArray`` (the run's own torques, read back from its trace) and
+``stepSimulation`` at every physics step. It repeats the run's motion bit for bit (the column
+"same" checks its final pose against the trace's), so the two do the same physics and "inside /
+bare" is the share of ``simulate``'s time that is physics: the bare loop's CPU time over the
+run's, the median over ``--repeats`` pairs run one after the other (the machine may be shared;
+CPU time, and ratios of neighbours, are what survive its load). The real-time factors are the
+best of the repeats (``--big-repeats`` for worlds of 128 cells or more).
 """
 
 from __future__ import annotations
@@ -25,7 +32,9 @@ import numpy as np
 
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.plan import plan
+from iqlsim.sim.bullet import pybullet
 from iqlsim.sim.config import SimConfig
+from iqlsim.sim.diffdrive_env import start_yaw_rad
 from iqlsim.sim.render import SnapshotStudio, clearance_figure, final_pose, torque_figure
 from iqlsim.sim.runner import simulate
 from iqlsim.sim.stepper import Stepper
@@ -66,18 +75,30 @@ def scene_size(world, config: SimConfig) -> tuple[int, int]:
         stepper.close()
 
 
-def bare_physics_s(world, config: SimConfig, seconds: float) -> float:
-    """Wall time of ``seconds`` of stepSimulation alone, robot standing still."""
+def bare_loop(world, waypoints, config: SimConfig, run) -> tuple[float, float, bool]:
+    """(wall s, CPU s, same motion) of the bare pybullet loop that replays ``run``'s torques.
+
+    The scene and robot are built as ``simulate`` builds them (``Stepper.reset`` at the run's
+    start pose); then every physics step is one ``setJointMotorControlArray`` (torque control:
+    pybullet clears the torques after each step) and one ``stepSimulation``, nothing measured.
+    """
     stepper = Stepper(world, config)
     try:
-        x, y = world.cell_centre_m(*world.start)
-        stepper.reset(x, y, 0.0)
-        steps = int(seconds * config.physics_hz)
-        step_simulation = stepper.client.stepSimulation
-        start = time.perf_counter()
-        for _ in range(steps):
-            step_simulation()
-        return time.perf_counter() - start
+        start = waypoints[0]
+        stepper.reset(float(start[0]), float(start[1]), start_yaw_rad(waypoints))
+        client, body, joints = stepper.client, stepper.robot.body, stepper.robot.wheel_joints
+        set_motors, step_simulation = client.setJointMotorControlArray, client.stepSimulation
+        torque, decimation = pybullet.TORQUE_CONTROL, config.control_decimation
+        torques = list(zip(run.trace.torque_left[1:].tolist(), run.trace.torque_right[1:].tolist()))
+        wall, cpu = time.perf_counter(), time.process_time()
+        for left, right in torques:
+            for _ in range(decimation):
+                set_motors(body, joints, torque, forces=[left, right])
+                step_simulation()
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        state = stepper.robot.state()
+        same = (state.x_m, state.y_m, state.yaw_rad) == (run.trace.x[-1], run.trace.y[-1], run.trace.yaw[-1])
+        return wall, cpu, same
     finally:
         stepper.close()
 
@@ -111,6 +132,7 @@ def main() -> None:
         default=",".join(map(str, RANDOM_SIZES)),
         help="random world sizes, comma-separated (default: %(default)s)",
     )
+    parser.add_argument("--no-pictures", action="store_true", help="skip the picture costs")
     args = parser.parse_args()
     config = SimConfig()
     print(
@@ -119,7 +141,7 @@ def main() -> None:
     print()
     print(
         f"{'world':<18}{'bodies':>7}{'boxes':>7}{'sim s':>8}{'wall s':>9}{'real-time x':>13}"
-        f"{'CPU x':>8}{'bare physics x':>16}{'clearance us':>14}"
+        f"{'CPU x':>8}{'bare loop CPU x':>17}{'inside / bare':>15}{'same':>6}{'clearance us':>14}"
     )
     worlds = [resolve_world(name) for name in WORLDS]
     for size in (int(text) for text in args.sizes.split(",") if text):
@@ -131,21 +153,28 @@ def main() -> None:
         waypoints = np.array(
             plan(world, "shortest", 0, PlannerConfig()).to_dict()["waypoints_m"], dtype=float
         )
-        runs = [timed_run(world, waypoints, config) for _ in range(repeats)]
+        runs, bares = [], []
+        for _ in range(repeats):  # in turns, so that both see the same load
+            runs.append(timed_run(world, waypoints, config))
+            bares.append(bare_loop(world, waypoints, config, runs[-1][2]))
         wall_s, cpu_s = min(r[0] for r in runs), min(r[1] for r in runs)
         run = runs[-1][2]
         sim_s = float(run.trace.t[-1])
-        bare_s = min(bare_physics_s(world, config, sim_s) for _ in range(repeats))
+        bare_cpu_s = min(b[1] for b in bares)
+        inside = float(np.median([b[1] / r[1] for r, b in zip(runs, bares)]))
+        same = "yes" if all(b[2] for b in bares) else "NO"
         query_us = clearance_query_us(world, config)
         bodies, boxes = scene_size(world, config)
         print(
             f"{world.name:<18}{bodies:>7}{boxes:>7}{sim_s:>8.1f}{wall_s:>9.2f}{sim_s / wall_s:>13.1f}"
-            f"{sim_s / cpu_s:>8.1f}{sim_s / bare_s:>16.1f}{query_us:>14.1f}",
+            f"{sim_s / cpu_s:>8.1f}{sim_s / bare_cpu_s:>17.1f}{inside:>14.2f}x{same:>6}{query_us:>14.1f}",
             flush=True,
         )
         if world.name in WORLDS:
             last = (world, waypoints, run)
 
+    if args.no_pictures:
+        return
     world, waypoints, run = last
     print()
     print(f"picture costs on {world.name} ({config.snapshot_px} px wide), best of {args.repeats}:")

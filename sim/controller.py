@@ -16,12 +16,14 @@ grid path's turns cost torque, which is what the physics check measures.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from iqlsim.sim.config import SimConfig
-from iqlsim.sim.kinematics import clip, wheel_speeds_from_twist, wrap_angle
+from iqlsim.sim.kinematics import wheel_speeds_from_twist
+
+_PI, _TWO_PI = math.pi, 2 * math.pi  # as sim.kinematics.wrap_angle has them
 
 
 def suffix_lengths_m(waypoints_m: np.ndarray) -> np.ndarray:
@@ -41,13 +43,16 @@ def advance_waypoint(
     segment that leads to it): without the second rule a robot that misses the small circle
     by a few centimetres would turn round to hit it. The last waypoint is never passed.
     """
+    # Asked at every control step: the rows as Python floats (the same doubles), since
+    # unpacking a numpy row and computing on its scalars cost three times as much.
+    waypoints_m = np.asarray(waypoints_m, dtype=float)
     last = len(waypoints_m) - 1
     while index < last:
-        wx, wy = waypoints_m[index]
+        wx, wy = waypoints_m[index].tolist()
         if math.hypot(x_m - wx, y_m - wy) <= acceptance_radius_m:
             index += 1
             continue
-        px, py = waypoints_m[index - 1] if index > 0 else waypoints_m[index]
+        px, py = waypoints_m[index - 1 if index > 0 else index].tolist()
         if (x_m - wx) * (wx - px) + (y_m - wy) * (wy - py) > 0:
             index += 1
             continue
@@ -57,13 +62,13 @@ def advance_waypoint(
 
 def path_left_m(index: int, x_m: float, y_m: float, waypoints_m: np.ndarray, suffix_m: np.ndarray) -> float:
     """Distance to drive: straight to waypoint ``index``, then along the plan to its end."""
-    wx, wy = waypoints_m[index]
+    wx, wy = np.asarray(waypoints_m, dtype=float)[index].tolist()
     return math.hypot(wx - x_m, wy - y_m) + float(suffix_m[index])
 
 
-@dataclass(frozen=True)
-class Command:
-    """One control step's output: the ramped twist, the wheel speed targets and the torques."""
+class Command(NamedTuple):
+    """One control step's output: the ramped twist, the wheel speed targets and the torques (a
+    named tuple, not a frozen dataclass: one is made at every control step, in a third of the time)."""
 
     v_mps: float
     omega_radps: float
@@ -106,10 +111,13 @@ class PDFollower:
         target_is_goal: bool,
     ) -> Command:
         """Torques for this step, given the measured state and the waypoint to head for."""
+        # Run at every control step: ``clip`` and ``wrap_angle`` are written out (the same
+        # operations in the same order, so the same doubles), and the gains read once.
         cfg, dt = self.config, self.dt_s
+        acceptance_m, max_speed, max_omega = cfg.acceptance_radius_m, cfg.max_speed_mps, cfg.max_omega_radps
         dx, dy = target_x_m - x_m, target_y_m - y_m
         distance_m = math.hypot(dx, dy)
-        approaching = target_is_goal and distance_m <= cfg.acceptance_radius_m
+        approaching = target_is_goal and distance_m <= acceptance_m
         # A new target or a change of mode would make the error jump; its derivative would be
         # a kick, not a rate, so the derivative terms sit out that one step.
         fresh = (target_x_m, target_y_m) != self._previous_target or approaching != self._approaching_goal
@@ -122,31 +130,31 @@ class PDFollower:
             if distance_m <= cfg.goal_tolerance_m:
                 distance_error = 0.0
         else:
-            heading_error = float(wrap_angle(math.atan2(dy, dx) - yaw_rad))
+            heading_error = float((math.atan2(dy, dx) - yaw_rad + _PI) % _TWO_PI - _PI)  # wrap_angle
             distance_error = path_left_m
-        heading_rate = 0.0 if fresh else float(wrap_angle(heading_error - self._previous_heading_error)) / dt
-        distance_rate = 0.0 if fresh else (distance_error - self._previous_distance_error) / dt
+        if fresh:
+            heading_rate = distance_rate = 0.0
+        else:
+            heading_rate = float((heading_error - self._previous_heading_error + _PI) % _TWO_PI - _PI) / dt
+            distance_rate = (distance_error - self._previous_distance_error) / dt
 
         omega = cfg.heading_kp * heading_error + cfg.heading_kd * heading_rate
         v = cfg.distance_kp * distance_error + cfg.distance_kd * distance_rate
         if approaching:
             omega = 0.0
-            v = 0.0 if distance_error == 0.0 else clip(v, -cfg.max_speed_mps, cfg.max_speed_mps)
+            v = 0.0 if distance_error == 0.0 else min(max(float(v), -max_speed), max_speed)
         else:
             # Drive only as fast as the heading allows: turn on the spot at 90 degrees or more.
-            v = clip(v, 0.0, cfg.max_speed_mps) * max(0.0, math.cos(heading_error))
-        omega = clip(omega, -cfg.max_omega_radps, cfg.max_omega_radps)
+            v = min(max(float(v), 0.0), max_speed) * max(0.0, math.cos(heading_error))
+        omega = min(max(float(omega), -max_omega), max_omega)
 
-        v = self._v_mps + clip(v - self._v_mps, -cfg.max_accel_mps2 * dt, cfg.max_accel_mps2 * dt)
-        omega = self._omega_radps + clip(
-            omega - self._omega_radps,
-            -cfg.max_angular_accel_radps2 * dt,
-            cfg.max_angular_accel_radps2 * dt,
-        )
+        step_v, step_omega = cfg.max_accel_mps2 * dt, cfg.max_angular_accel_radps2 * dt
+        v = self._v_mps + min(max(float(v - self._v_mps), -step_v), step_v)
+        omega = self._omega_radps + min(max(float(omega - self._omega_radps), -step_omega), step_omega)
         left, right = wheel_speeds_from_twist(v, omega, cfg.wheel_radius_m, cfg.track_width_m)
         # The wheels cannot spin faster than the top speed allows; scaling both keeps the
         # curvature, so the robot slows down along the same arc instead of leaving it.
-        wheel_limit = cfg.max_speed_mps / cfg.wheel_radius_m
+        wheel_limit = max_speed / cfg.wheel_radius_m
         fastest = max(abs(left), abs(right))
         if fastest > wheel_limit:
             scale = wheel_limit / fastest
@@ -166,12 +174,15 @@ class PDFollower:
         """PI wheel speed loop, torque saturated at the motor limit, integral held when saturated."""
         cfg = self.config
         limit = cfg.motor_torque_limit_nm
+        kp = cfg.wheel_speed_kp
         error = target_radps - measured_radps
-        integral = self._integral_nm[wheel] + cfg.wheel_speed_ki * error * self.dt_s
-        unsaturated = cfg.wheel_speed_kp * error + integral
+        held = self._integral_nm[wheel]
+        integral = held + cfg.wheel_speed_ki * error * self.dt_s
+        unsaturated = kp * error + integral
         # Anti-windup: while the motor is saturated, integrating further in the same direction
         # only stores torque the motor cannot give, to be paid back later as overshoot.
         if abs(unsaturated) > limit and math.copysign(1.0, error) == math.copysign(1.0, unsaturated):
-            integral = self._integral_nm[wheel]
-        self._integral_nm[wheel] = clip(integral, -limit, limit)
-        return clip(cfg.wheel_speed_kp * error + self._integral_nm[wheel], -limit, limit)
+            integral = held
+        integral = min(max(float(integral), -limit), limit)
+        self._integral_nm[wheel] = integral
+        return min(max(float(kp * error + integral), -limit), limit)

@@ -47,13 +47,18 @@ _STATE = [
     OBS[name]
     for name in ("x_m", "y_m", "yaw_rad", "v_mps", "omega_radps", "wheel_left_radps", "wheel_right_radps")
 ]
+# The state fields lie side by side in the observation: a slice of it, read at every control step
+# (an index list would copy them through numpy's fancy indexing).
+_STATE_SLICE = slice(_STATE[0], _STATE[-1] + 1)
+if list(range(_STATE_SLICE.start, _STATE_SLICE.stop)) != _STATE:  # pragma: no cover (a reordered OBS)
+    _STATE_SLICE = _STATE
 
 
 def _row(observation: np.ndarray, info: dict) -> tuple[float, ...]:
     """A trace row (sim.trace.TRACE_COLUMNS, in order) from a step's unclipped observation and info."""
     return (
         info["time_s"],
-        *observation[_STATE],
+        *observation[_STATE_SLICE].tolist(),
         info["torque_left_nm"],
         info["torque_right_nm"],
         info["clearance_m"],

@@ -53,6 +53,24 @@ TILE_CELLS = 64
 #: Side of the clearance index's buckets, in cells: with 0.5 m cells a 2 m bucket, so the index
 #: answers alone wherever an obstacle lies within about 2 m.
 BUCKET_CELLS = 4
+#: The clearance query reuses the footprint index's candidates while the robot stays this close
+#: to the point they were found for (Scene._reused): a control step moves a robot millimetres. A
+#: reuse is taken only when it provably gives the full query's answer, which needs the chassis to
+#: reach at least twice this beyond its base point (every bundled robot's does, by 4 cm or more).
+NEAR_SLACK_M = 0.03
+# Rounding in the bounds of Scene._reused: a few units in the last place of a metre or so.
+_ROUNDING_M = 1e-9
+
+
+@dataclass(frozen=True)
+class _NearCache:
+    """The footprint index's answer at one point, widened by ``2 * NEAR_SLACK_M``."""
+
+    x_m: float
+    y_m: float
+    reach_m: float
+    candidates: list[int]
+    nearest_m: float
 
 
 def merge_cells(obstacles: np.ndarray) -> list[tuple[int, int, int, int]]:
@@ -108,10 +126,15 @@ class Scene:
     def __post_init__(self):
         self._obstacle_set = frozenset(self.obstacle_bodies)
         self.index = FootprintIndex(self.footprints_m, BUCKET_CELLS * self.world.cell_size_m)
-        # Asked at every physics step; BulletClient builds a new partial at every look-up.
-        self._contact_points = self.client.getContactPoints
-        self._closest_points = self.client.getClosestPoints
+        # Asked at every physics or control step: pybullet's own functions with the client's id,
+        # positional where they take it (BulletClient's partials merge keywords at every call,
+        # which cost the contact check four times what the query does).
+        self._client_id = self.client._client
+        self._contact_points = pybullet.getContactPoints
+        self._closest_points = pybullet.getClosestPoints
         self._centres = self.box_centres_m.tolist()
+        #: The last footprint-index answer the clearance query reuses (see ``clearance_m``).
+        self._near: _NearCache | None = None
 
     @property
     def size_m(self) -> tuple[float, float]:
@@ -131,6 +154,7 @@ class Scene:
             linkIndexA=-1,
             collisionShapeB=self.box_shapes[rectangle],
             collisionShapePositionB=self._centres[rectangle],
+            physicsClientId=self._client_id,
         ):
             best = min(best, point[8])
         return best
@@ -147,7 +171,16 @@ class Scene:
         cap ``d`` plus a centimetre is then enough to find the true nearest point. Each is asked
         as a box shape of its own, not through the tile's compound body, so pybullet reports
         exactly the chassis-to-box distance it reported when every rectangle was a body.
+
+        The index's answer is reused while the robot stays within ``NEAR_SLACK_M`` of the point
+        it was asked for (a control step moves it millimetres), which is the same answer: see
+        :meth:`_reused`.
         """
+        reused = self._reused(robot_body, x_m, y_m, robot_reach_m)
+        return reused if reused is not None else self.queried_clearance_m(robot_body, x_m, y_m, robot_reach_m)
+
+    def queried_clearance_m(self, robot_body: int, x_m: float, y_m: float, robot_reach_m: float) -> float:
+        """:meth:`clearance_m` asked afresh of the footprint index, reusing nothing."""
         candidates, nearest = self.index.near(x_m, y_m, robot_reach_m)
         cap = nearest + 0.01
         best = math.inf
@@ -160,6 +193,40 @@ class Scene:
                 best = min(best, self._closest_m(robot_body, rectangle, far))
         return float(best)
 
+    def _reused(self, robot_body: int, x_m: float, y_m: float, reach_m: float) -> float | None:
+        """The clearance from the candidates of a nearby earlier point, or None to ask afresh.
+
+        At a point ``p0`` the index is asked for every rectangle within ``n0 + reach + 2 s``
+        (``n0`` the nearest footprint's distance from ``p0``, ``s`` = ``NEAR_SLACK_M``). At a
+        point ``p`` within ``delta <= s`` of ``p0`` a footprint's distance differs from its
+        distance at ``p0`` by at most ``delta`` (it is 1-Lipschitz), so the nearest ``n`` at
+        ``p`` is at most ``n0 + delta`` and every rectangle the full query would ask at ``p``
+        (within ``n + reach``) is among those candidates; the cap ``n0 + delta`` plus a
+        centimetre is at least the full query's ``n`` plus one. pybullet's distance to a box does
+        not depend on the cap (it only filters), so the smallest distance over these candidates,
+        once it is at most ``n0 - delta`` (a lower bound of ``n``: the chassis is nearer than
+        its base point, by its own size, to any wall), is what the full query returns, bit for
+        bit: the box it belongs to lies within ``n + reach`` of ``p`` (the chassis lies within
+        ``reach`` of its base point, which the full query assumes too) and within its cap.
+        Otherwise (a robot pushed against a wall, flung or toppled) the full query runs.
+        ``tests/test_sim_scene.py`` holds the two equal along random walks.
+        """
+        near, delta = self._near, math.inf
+        if near is not None and near.reach_m == reach_m:
+            delta = math.hypot(x_m - near.x_m, y_m - near.y_m)
+        if not delta <= NEAR_SLACK_M:  # (a NaN too)
+            candidates, nearest = self.index.near(x_m, y_m, reach_m + 2 * NEAR_SLACK_M + _ROUNDING_M)
+            near = self._near = _NearCache(x_m, y_m, reach_m, candidates.tolist(), nearest)
+            delta = 0.0
+        cap = near.nearest_m + delta + 0.01 + _ROUNDING_M
+        best = math.inf
+        closest = self._closest_m
+        for rectangle in near.candidates:
+            best = min(best, closest(robot_body, rectangle, cap))
+        if best <= near.nearest_m - delta - _ROUNDING_M:
+            return float(best)
+        return None
+
     def touching_obstacle(self, robot_body: int) -> bool:
         """True if the last physics step left any contact between the robot and an obstacle.
 
@@ -168,11 +235,12 @@ class Scene:
         touching it would already be inside the chassis. Leaving out the wheels' and caster's
         floor contacts (8 points) makes the query three times cheaper, at every physics step.
         """
+        # (bodyA, bodyB -1: any body, linkIndexA -1: the base link, linkIndexB -2: any link)
+        points = self._contact_points(robot_body, -1, -1, -2, self._client_id)
+        if not points:  # nearly always: the chassis rides above the floor
+            return False
         obstacles = self._obstacle_set
-        return any(
-            point[2] in obstacles and point[8] <= 0.0
-            for point in self._contact_points(bodyA=robot_body, linkIndexA=-1)
-        )
+        return any(point[2] in obstacles and point[8] <= 0.0 for point in points)
 
 
 def _floats(*values: float) -> str:
