@@ -193,7 +193,7 @@ class _Optional:
 
 _NUMBER = "a number"
 _COUNT = "a count"
-_WHEELS = {"left": _Nullable(_NUMBER), "right": _Nullable(_NUMBER), "total": _Nullable(_NUMBER)}
+_WHEELS = {"left": _NUMBER, "right": _NUMBER, "total": _NUMBER}
 _PHYSICS = {
     "reached_goal": bool,
     "failure": _Nullable(str),
@@ -231,7 +231,7 @@ _ORACLE = {
     "moves_to_exact_optimal": _Optional(_Nullable(_COUNT)),
     "final_relative_regret": _Nullable(_NUMBER),
     "reached_optimal": bool,
-    "reached_exact_optimal": _Optional(bool),
+    "reached_exact_optimal": bool,
     "tolerance": _Optional(_NUMBER),
 }
 _REGRET = {
@@ -243,13 +243,21 @@ _REGRET = {
     "regret": _Nullable(_NUMBER),
     "relative_regret": _Nullable(_NUMBER),
 }
-_CONFIG = {
-    "protocol": _Optional(str),
-    "stop_rule": _Optional(str),
-    "state": _Optional(str),
-    "max_episodes": _COUNT,
-    "max_steps": _COUNT,
-}
+
+
+def _config_fields() -> dict[str, Any]:
+    """A run's ``config``: every planner option of its declared kind where it is there (results
+    written before an option existed lack it), the episode and step limits always."""
+    import dataclasses
+
+    from iqlsim.planner.config import PlannerConfig
+
+    kinds = {"float": _NUMBER, "int": int, "bool": bool}
+    fields = {f.name: _Optional(kinds.get(str(f.type), str)) for f in dataclasses.fields(PlannerConfig)}
+    return {**fields, "max_episodes": _COUNT, "max_steps": _COUNT}
+
+
+_CONFIG = _config_fields()
 RUN_FIELDS: dict[str, Any] = {
     "world": str,
     "algo": str,
@@ -285,8 +293,8 @@ SWEEP_FIELDS: dict[str, Any] = {
 """What a sweep's record adds to a run's (docs/sweeps.md, "The run store")."""
 ROBOT_FIELDS: dict[str, Any] = {
     "name": str,
-    "title": _Optional(_Nullable(str)),
-    "cell_size_m": _Optional(_Nullable(_MapOf(_Nullable(_NUMBER)))),
+    "title": str,
+    "cell_size_m": _Optional(_MapOf(_Nullable(_NUMBER))),
     "clearance_needed_m": _Optional(_Nullable(_NUMBER)),
     "motor_torque_limit_nm": _Optional(_Nullable(_NUMBER)),
 }
@@ -400,6 +408,22 @@ def record_problem(run: Any, sweep: bool = False) -> str | None:
     found = field_problem(run, {**RUN_FIELDS, **SWEEP_FIELDS} if sweep else RUN_FIELDS)
     if found:
         return found
+    config = run["config"]
+    if config.get("stop_rule") == "none" and config.get("epsilon_schedule") == "anneal":
+        for key in ("anneal_start", "anneal_end"):
+            if key not in config:
+                return f"config.{key} is missing (a fixed budget with an annealed epsilon has it)"
+    oracle = run.get("oracle") or {}
+    if (oracle.get("episodes_to_optimal") is None) != (oracle.get("moves_to_optimal") is None):
+        return "oracle.episodes_to_optimal and oracle.moves_to_optimal are not both counts, or both null"
+    curve = oracle.get("curve")
+    if (
+        curve is not None
+        and not len(curve["episodes"]) == len(curve["moves"]) == len(curve["relative_regret"]) > 0
+    ):
+        return (
+            "oracle.curve's episodes, moves and relative_regret are not lists of one same length (at least 1)"
+        )
     if run["metrics"] is not None and run.get("gaps") is None:  # a path has both (planner.plan)
         return "gaps is missing or null, though the run has a path (metrics)"
     regret = run.get("regret")

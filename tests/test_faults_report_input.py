@@ -139,6 +139,20 @@ def test_a_nan_beside_the_runs_is_refused_too(tmp_path, capsys, document):
         ),
         (lambda r: r["physics"].update(burger="fast"), "runs[0].physics.burger is text, not a mapping"),
         (lambda r: r.update(waypoints=[[1, 2, 3]]), "runs[0].waypoints[0] has 3 items, not 2"),
+        (lambda r: r.update(gaps=None), "runs[0].gaps is missing or null, though the run has a path"),
+        (
+            lambda r: r["regret"].update(relative_regret=None),
+            "regret.relative_regret and regret.regret are not",
+        ),
+        (
+            lambda r: r.update(oracle={"curve": {"episodes": [1], "moves": [], "relative_regret": [0.0]}}),
+            "runs[0].oracle.episodes_to_optimal is missing",
+        ),
+        (
+            lambda r: r["config"].update(stop_rule="none", epsilon_schedule="anneal"),
+            "config.anneal_start is missing",
+        ),
+        (lambda r: r["config"].update(alpha="fast"), "runs[0].config.alpha is text, not a number"),
     ],
 )
 def test_a_run_that_is_not_a_run_record_is_one_line_naming_the_field(
@@ -146,6 +160,19 @@ def test_a_run_that_is_not_a_run_record_is_one_line_naming_the_field(
 ):
     change(document["runs"][0])
     _refused(capsys, _write(tmp_path, document), tmp_path / "out", says, "give the results.json")
+
+
+@pytest.mark.parametrize(
+    "change, says",
+    [
+        (lambda robot: robot.pop("title"), "robots[0].title is missing"),
+        (lambda robot: robot.update(cell_size_m=None), "robots[0].cell_size_m is null, not a mapping"),
+        (lambda robot: robot.update(name=7), "robots[0].name is a number, not text"),
+    ],
+)
+def test_a_robot_beside_the_runs_that_is_not_one_is_one_line(tmp_path, capsys, document, change, says):
+    change(document["robots"][0])
+    _refused(capsys, _write(tmp_path, document), tmp_path / "out", says)
 
 
 def test_a_bad_run_deep_in_the_file_is_found_after_the_parse(tmp_path, capsys, document):

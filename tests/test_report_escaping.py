@@ -68,21 +68,39 @@ def test_hostile_text_in_every_results_field_stays_text_in_the_report(tmp_path):
     )  # descriptions and the title escaped, the command a code span
 
 
-@pytest.mark.parametrize("field", ["family"])
+@pytest.mark.parametrize("field", ["family", "description"])
 def test_hostile_text_in_a_sweep_file_stays_text_in_its_report(tmp_path, field):
     (tmp_path / "tiny.yaml").write_text(
         "name: tiny\ngrid: |\n  ########\n  #S.....#\n  #..##..#\n  #.....G#\n  ########\n"
     )
     spec = tmp_path / "sweep.yaml"
     hostile = json.dumps(HOSTILE)  # a YAML string with its line breaks written as \n
+    family = f"    family: {hostile}\n" if field == "family" else ""
+    description = f"description: {hostile}\n" if field == "description" else ""
     spec.write_text(
-        f"maps:\n  - world: tiny.yaml\n    {field}: {hostile}\nplanners: [cql]\nprotocols: [paper]\nseeds: 1\nplanner: {{max_episodes: 20}}\n"
+        f"{description}maps:\n  - world: tiny.yaml\n{family}planners: [cql]\nprotocols: [paper]\nseeds: 1\n"
+        "planner: {max_episodes: 20}\n"
     )
     out = tmp_path / "sweep"
     assert main(["sweep", str(spec), "--out", str(out), "--quiet"]) == 0
     text = (out / "report.md").read_text()
     assert_safe(text)
-    assert "&lt;script&gt;" in text
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text  # there, as text
+
+
+def test_a_sweep_files_description_opens_its_report(tmp_path):
+    (tmp_path / "tiny.yaml").write_text("name: tiny\ngrid: |\n  #####\n  #S.G#\n  #####\n")
+    spec = tmp_path / "sweep.yaml"
+    spec.write_text(
+        "name: lab-maps\ndescription: CQL on the lab's maps, for the group meeting\n"
+        "maps:\n  - world: tiny.yaml\nplanners: [cql]\nprotocols: [paper]\nseeds: 1\nplanner: {max_episodes: 5}\n"
+    )
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(spec), "--out", str(out), "--quiet"]) == 0
+    lines = (out / "report.md").read_text().splitlines()
+    assert lines[:3] == ["# iqlsim sweep: lab-maps", "", "CQL on the lab's maps, for the group meeting"], (
+        lines[:4]
+    )
 
 
 def test_a_dollar_in_a_robots_title_is_no_mathtext_in_the_plots():

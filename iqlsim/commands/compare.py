@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from iqlsim.worlds import World
 
 DEFAULT_WORLDS = ("two_walls", "mixed_obstacles")
+LEARNING_CURVES_FILE = "learning_curves.png"
 MAX_JOBS = 256
 """More worker processes than this is a typo; fewer runs than workers start only as many."""
 JOBS = Bound(1, MAX_JOBS, "more is a typo; fewer runs than workers start only as many", whole=True)
@@ -82,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     from iqlsim.planner.plan import PlanRequest, plan_many
     from iqlsim.progress import BatchProgress
 
-    out = check_out_dir(args.out)
+    out = check_report_outputs(check_out_dir(args.out))  # before any training
     algos = _split(args.algos, "--algos", LEARNERS)
     states = _split(args.state, "--state", STATE_MODELS)
     from iqlsim.worlds import resolve_world
@@ -181,6 +182,20 @@ def warn_unconverged_runs(runs: list[dict], stream=None) -> None:
             )
 
 
+def check_report_outputs(out: Path) -> Path:
+    """``out``, once none of the files a report writes whatever its runs hold (the regret
+    figures too: they are drawn whenever a learner's optimum is known) is a pipe, a folder or a
+    device: refused before the work, not after it. The snapshots are refused by the final write
+    with the same line, and then nothing is written."""
+    from iqlsim.io import check_outputs, figure_svg_path
+    from iqlsim.report import FIGURE_5A_FILE, FIGURE_5B_FILE, REGRET_FIGURE, REGRET_MOVES_FIGURE
+
+    figures = (LEARNING_CURVES_FILE, FIGURE_5A_FILE, FIGURE_5B_FILE, REGRET_FIGURE, REGRET_MOVES_FIGURE)
+    svgs = (figure_svg_path(f).name for f in figures)
+    check_outputs(out, ("results.json", "results.csv", "report.md", *figures, *svgs))
+    return out
+
+
 def write_report_files(
     out, runs, world_pairs, states, algos, protocols, command, sections, pictures, robots=(), paths=()
 ) -> None:
@@ -227,7 +242,7 @@ def write_report_files(
         "results.json": dumps_json_rows(document, "runs").encode("utf-8"),
         "results.csv": buffer.getvalue().encode("utf-8"),
         **figure_files(
-            "learning_curves.png", encode_figure(learning_curves_figure(runs, names, states, algos))
+            LEARNING_CURVES_FILE, encode_figure(learning_curves_figure(runs, names, states, algos))
         ),
         **figure_files(FIGURE_5A_FILE, encode_figure(figure_5a(runs, names, states, algos))),
         **figure_files(FIGURE_5B_FILE, encode_figure(figure_5b(runs, names, states, algos))),

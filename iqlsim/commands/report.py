@@ -143,12 +143,6 @@ def _load_runs(path: Path) -> tuple[list[dict], str | None, dict[str, str], dict
         raise _refusal(path, "is not a results file (a JSON object with a 'runs' list)")
     if "format_version" in data:
         _check_version(path, data["format_version"])
-    else:
-        print(
-            f"iqlsim report: {path} has no format_version (written before results.json carried one): read as "
-            f"format {RESULTS_FORMAT}",
-            file=sys.stderr,
-        )
     runs = data.get("runs")
     if not isinstance(runs, list) or not runs:
         raise _refusal(path, "has no 'runs' list")
@@ -170,6 +164,12 @@ def _load_runs(path: Path) -> tuple[list[dict], str | None, dict[str, str], dict
             descriptions[item["name"]] = item["description"]
     extras = {key: data[key] for key in ("robots", "paths") if isinstance(data.get(key), list)}
     _check_extras(path, extras)
+    if "format_version" not in data:  # said once it is read: a refusal stays one line
+        print(
+            f"iqlsim report: {path} has no format_version (written before results.json carried one): read as "
+            f"format {RESULTS_FORMAT}",
+            file=sys.stderr,
+        )
     return runs, command if isinstance(command, str) else None, descriptions, extras
 
 
@@ -313,7 +313,7 @@ def _snapshot(name: str, out: Path, source: Path | None) -> bytes | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from iqlsim.commands.compare import write_report_files
+    from iqlsim.commands.compare import check_report_outputs, write_report_files
     from iqlsim.io import check_out_dir
     from iqlsim.physics import physics_sections, robots_of
     from iqlsim.records import protocol_of
@@ -321,7 +321,7 @@ def run(args: argparse.Namespace) -> int:
 
     path = Path(args.results)
     runs, command, descriptions, extras = _load_runs(path)
-    out = check_out_dir(args.out)
+    out = check_report_outputs(check_out_dir(args.out))  # before the figures are drawn
     worlds = _first_seen(r["world"] for r in runs)
     world_pairs = [
         (w, descriptions[w] if w in descriptions else _description(next(r for r in runs if r["world"] == w)))

@@ -342,7 +342,7 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 def run_plan_and_simulate(args: argparse.Namespace) -> int:
     from iqlsim.commands.plan import check_plan_found, describe, plan_with_progress
-    from iqlsim.io import check_out_dir
+    from iqlsim.io import check_out_dir, check_outputs
     from iqlsim.progress import warn_unconverged
     from iqlsim.sim.plan_file import read_plan
 
@@ -351,6 +351,9 @@ def run_plan_and_simulate(args: argparse.Namespace) -> int:
     config.check_world(world)
     planner_config = planner_config_from_args(args)
     check_out_dir(args.out)
+    # A pipe or a folder at any output is refused now: a late refusal would leave a new plan
+    # beside the old run's sim.json.
+    check_outputs(args.out, ("plan.png", "plan.json", *OUTPUT_FILES, *((VIDEO_FILE,) if args.video else ())))
     if args.bag:  # before the training, not after it
         from iqlsim.commands.bag import check_run_bag
 

@@ -65,7 +65,9 @@ def write_report(store: RunStore, out: Path, command: str) -> Path:
         files.update(figure_files("suboptimality.png", encode_figure(suboptimality_figure(records))))
     files["results.csv"] = results_csv(records).encode("utf-8")
     figures = [name for name in files if name.endswith(".png")]
-    text = summary_report(records, scan.counts, scan.failures, spec["name"], command, figures)
+    text = summary_report(
+        records, scan.counts, scan.failures, spec["name"], command, figures, spec.get("description") or ""
+    )
     files["report.md"] = text.encode("utf-8")  # last: a report never names files not yet there
     write_files_atomic(out, files)  # one set: never a new CSV beside an old report
     return out / "report.md"

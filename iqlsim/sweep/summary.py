@@ -297,13 +297,17 @@ def summary_report(
     title: str,
     command: str,
     figures: Sequence[str],
+    description: str = "",
 ) -> str:
     total = sum(counts.values())
     status = (
         f"{counts['complete']} of {total} runs complete, {counts['failed']} failed, {counts['pending']} not yet run"
         + (" (the sweep is unfinished or was stopped: `--resume` continues it)" if counts["pending"] else "")
     )
-    parts = [f"# iqlsim sweep: {title}", "", f"Spec: `{command}`", "", status + ".", "", METHOD, ""]
+    parts = [f"# iqlsim sweep: {markdown_text(title)}", ""]
+    if description.strip():  # the sweep file's own words, as text (never markup)
+        parts += [markdown_text(description, limit=1000), ""]
+    parts += [f"Spec: {markdown_text(command, limit=1000, code=True)}", "", status + ".", "", METHOD, ""]
     if not records:
         parts += ["_No run has finished yet._"]
         return "\n".join(parts) + "\n"
