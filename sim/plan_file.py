@@ -174,7 +174,7 @@ def plan_from_dict(data: object, world: World, source: str, sha256: str | None =
                 else "the plan used another cell size; plan again"
             )
             raise SimError(
-                f"{source}: waypoints_m[{index}] {centre} is not the centre {[round(v, 9) for v in expected]} of cell {cell} "
+                f"{source}: waypoints_m[{index}] {centre} is not the centre {[round(float(v), 9) for v in expected]} of cell {cell} "
                 f"with {world.cell_size_m:g} m cells ({fix})"
             )
         checked.append((x, y))

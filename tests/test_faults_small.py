@@ -107,6 +107,16 @@ def test_a_plan_in_the_world_frame_or_with_none_recorded_is_read():
         assert plan_from_dict(_plan(frame), world, "plan.json").waypoints == ((4, 9), (5, 10))
 
 
+def test_a_waypoint_off_its_cells_centre_is_named_with_plain_numbers():
+    plan = _plan(None)
+    plan["waypoints_m"][1] = [2.9, 5.25]
+    with pytest.raises(SimError) as caught:
+        plan_from_dict(plan, resolve_world("two_walls"), "plan.json")
+    message = str(caught.value)
+    assert "waypoints_m[1] [2.9, 5.25] is not the centre [2.75, 5.25] of cell" in message, message
+    assert "np." not in message  # numpy 2 writes np.float64(2.75) for a float64
+
+
 def test_simulate_of_a_plan_in_another_frame_is_one_short_line_and_writes_nothing(tmp_path, capsys):
     path = tmp_path / "plan.json"
     path.write_text(json.dumps(_plan({**GRID_FRAME, "frame_id": "map"})))
