@@ -15,10 +15,12 @@ measures the chassis against a free-standing box shape of each nearby rectangle,
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -226,6 +228,12 @@ class Scene:
         if best <= near.nearest_m - delta - _ROUNDING_M:
             return float(best)
         return None
+
+    def chassis_contacts(self, robot_body: int) -> Callable[[], tuple]:
+        """A call, without arguments, that returns the contacts the last physics step left on
+        the robot's chassis (:meth:`touching_obstacle` says which touch an obstacle)."""
+        # (bodyA, bodyB -1: any body, linkIndexA -1: the base link, linkIndexB -2: any link)
+        return functools.partial(self._contact_points, robot_body, -1, -1, -2, self._client_id)
 
     def touching_obstacle(self, robot_body: int) -> bool:
         """True if the last physics step left any contact between the robot and an obstacle.

@@ -7,7 +7,7 @@ physics check see the same robot.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.kinematics import clip
@@ -16,9 +16,9 @@ from iqlsim.sim.scene import Scene, build_scene, connect
 from iqlsim.worlds import World
 
 
-@dataclass(frozen=True)
-class Measurement:
-    """The state after a control step, and what the physics saw during it."""
+class Measurement(NamedTuple):
+    """The state after a control step, and what the physics saw during it (a named tuple: one
+    is made at every control step)."""
 
     time_s: float
     state: RobotState
@@ -50,6 +50,7 @@ class Stepper:
         """Rebuild the scene from scratch (so every run starts from the same solver state)."""
         self.scene = build_scene(self.client, self.world, self.config)
         self.robot = Robot(self.client, self.config, x_m, y_m, yaw_rad)
+        self._chassis_contacts = self.scene.chassis_contacts(self.robot.body)
         self._steps = 0
         return self._measure(0.0, 0.0, in_contact=self.scene.touching_obstacle(self.robot.body))
 
@@ -61,13 +62,15 @@ class Stepper:
         right = clip(torque_right_nm, -limit, limit)
         touched = False
         apply_torques, step_simulation = self.robot.apply_torques, self._step_simulation
-        touching, body = self.scene.touching_obstacle, self.robot.body
+        contacts, touching, body = self._chassis_contacts, self.scene.touching_obstacle, self.robot.body
         for _ in range(self.config.control_decimation):
             apply_torques(left, right)
             step_simulation()
             # Checked at every physics step, so that a brief touch between two control steps
-            # is counted rather than hidden.
-            touched = touched or touching(body)
+            # is counted rather than hidden; the chassis has no contact at all nearly always,
+            # and only a step that leaves one is looked at more closely.
+            if not touched and contacts():
+                touched = touching(body)
         self._steps += 1
         return self._measure(left, right, in_contact=touched)
 
