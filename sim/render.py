@@ -100,6 +100,9 @@ class Camera:
             # TinyRenderer's shadow map speckles the floor (shadow acne); plain shading reads better.
             shadow=0,
             lightDirection=[0.4, -0.6, 1.0],
+            # The segmentation mask is never read: not drawing it saves a tenth of a render
+            # (the picture and depth are the same, bit for bit).
+            flags=pybullet.ER_NO_SEGMENTATION_MASK,
         )
         rgb = np.reshape(np.asarray(rgba, dtype=np.uint8), (self.height_px, self.width_px, 4))[..., :3]
         return np.ascontiguousarray(rgb), np.reshape(

@@ -138,3 +138,28 @@ def test_a_bare_pybullet_loop_fed_the_runs_torques_repeats_the_run_exactly(robot
     finally:
         stepper.close()
     assert (state.x_m, state.y_m, state.yaw_rad) == (run.trace.x[-1], run.trace.y[-1], run.trace.yaw[-1])
+
+
+def test_a_snapshot_without_the_segmentation_mask_is_the_same_picture():
+    from iqlsim.sim import render
+    from iqlsim.worlds import resolve_world
+
+    world = resolve_world("two_walls")
+    studio = render.SnapshotStudio(world, CONFIG)
+    try:
+        studio.robot.place(2.0, 2.0, 0.5)
+        camera = render.top_camera(studio.client, world, 160)
+        _, _, rgba, depth, _ = studio.client.getCameraImage(
+            camera.width_px,
+            camera.height_px,
+            viewMatrix=camera.view,
+            projectionMatrix=camera.projection,
+            renderer=pybullet.ER_TINY_RENDERER,
+            shadow=0,
+            lightDirection=[0.4, -0.6, 1.0],
+        )
+        rgb, got_depth = camera.render(studio.client)
+    finally:
+        studio.close()
+    np.testing.assert_array_equal(rgb, np.asarray(rgba, dtype=np.uint8)[..., :3])
+    np.testing.assert_array_equal(got_depth, np.asarray(depth, dtype=np.float64))
