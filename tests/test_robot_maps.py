@@ -79,6 +79,20 @@ def test_a_map_the_robot_cannot_cross_is_refused_naming_the_passage(tmp_path, ca
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "husky" in err and not out.exists()
     assert ("narrows to" in err and "at cell" in err) or "from an obstacle" in err, err
+    # In map metres, as the user gave the endpoints; never the tool's internal cells.
+    assert "the start (-1.9, -0.4) m is" in err and "cell [" not in err, err
+
+
+def test_a_narrow_way_between_given_endpoints_is_named_in_map_metres(tmp_path, capsys):
+    out = tmp_path / "narrow.yaml"
+    args = ["world", "import", str(MAPS / "tb3_sandbox.yaml"), "--robot", "waffle_pi", "--start", "-1.9,-0.4"]
+    assert main([*args, "--goal", "1.6,1.4", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and not out.exists()
+    assert (
+        "waffle_pi needs 0.37 m from obstacles, but the widest way from the start (-1.9, -0.4) m to the goal "
+        "(1.6, 1.4) m narrows to 0.369 m at (1.675, 1.275) m" in err
+    ), err
 
 
 def test_a_native_world_too_tight_for_a_robot_is_refused_before_training(tmp_path, capsys):

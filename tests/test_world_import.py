@@ -22,6 +22,9 @@ ROS_MAPS = sorted((MAPS / "ros").glob("*.yaml"))
 MOVINGAI_MAPS = sorted((MAPS / "movingai").glob("*.map"))
 # The shared ROS maps that exceed MAX_SIDE_CELLS at their own resolution, and a cell size that fits.
 NEEDS_CELL_SIZE = {"tb3_sandbox": 0.1, "map_circular": 0.1, "depot": 0.15}
+# Those that still do after world import's default crop to the known area plus 0.5 m (depot's
+# every pixel is known; the TurtleBot3 maps are 94% unknown).
+NEEDS_CELL_SIZE_CROPPED = {"depot": 0.15}
 
 
 def _import_cli(tmp_path, capsys, *args):
@@ -31,10 +34,12 @@ def _import_cli(tmp_path, capsys, *args):
     return code, out, captured
 
 
+@pytest.mark.parametrize("crop", ["--crop", "--no-crop"])
 @pytest.mark.parametrize("map_yaml", ROS_MAPS, ids=[p.stem for p in ROS_MAPS])
-def test_every_shared_ros_map_imports_validates_and_is_solvable(map_yaml, tmp_path, capsys):
-    extra = ["--cell-size", NEEDS_CELL_SIZE[map_yaml.stem]] if map_yaml.stem in NEEDS_CELL_SIZE else []
-    code, out, captured = _import_cli(tmp_path, capsys, map_yaml, *extra)
+def test_every_shared_ros_map_imports_validates_and_is_solvable(map_yaml, crop, tmp_path, capsys):
+    needs = NEEDS_CELL_SIZE if crop == "--no-crop" else NEEDS_CELL_SIZE_CROPPED
+    extra = ["--cell-size", needs[map_yaml.stem]] if map_yaml.stem in needs else []
+    code, out, captured = _import_cli(tmp_path, capsys, map_yaml, crop, *extra)
     assert code == 0, captured.err
     world, warnings = load_world_checked(out)
     assert warnings == []  # the picked start and goal are not boxed in
@@ -48,12 +53,55 @@ def test_every_shared_ros_map_imports_validates_and_is_solvable(map_yaml, tmp_pa
 
 @pytest.mark.parametrize(("stem", "cell_size"), sorted(NEEDS_CELL_SIZE.items()))
 def test_big_ros_maps_need_cell_size_and_the_error_suggests_one(stem, cell_size, tmp_path, capsys):
-    code, out, captured = _import_cli(tmp_path, capsys, MAPS / "ros" / f"{stem}.yaml")
+    code, out, captured = _import_cli(tmp_path, capsys, MAPS / "ros" / f"{stem}.yaml", "--no-crop")
     assert code == 2
     assert not out.exists()
     assert f"--cell-size {cell_size:g} or larger" in captured.err
     assert "Traceback" not in captured.err
     assert len(captured.err.splitlines()) == 1
+    # Where the default crop would make the map fit, the error says so first.
+    assert ("leave out --no-crop" in captured.err) == (stem not in NEEDS_CELL_SIZE_CROPPED)
+
+
+@pytest.mark.parametrize(("stem", "cell_size"), sorted(NEEDS_CELL_SIZE_CROPPED.items()))
+def test_a_ros_map_too_big_even_cropped_suggests_a_cell_size(stem, cell_size, tmp_path, capsys):
+    code, out, captured = _import_cli(tmp_path, capsys, MAPS / "ros" / f"{stem}.yaml")
+    assert code == 2 and not out.exists()
+    assert f"--cell-size {cell_size:g} or larger" in captured.err and "--no-crop" not in captured.err
+    assert len(captured.err.splitlines()) == 1
+
+
+def test_world_import_crops_a_ros_map_to_its_known_area_by_default_and_says_so(tmp_path, capsys):
+    # The TurtleBot3 world (tb3_sandbox, 384x384 px of 0.05 m, 94% unknown): without the crop the
+    # Burger world was 192x192 cells of 0.1 m, about 90% of it unknown space.
+    code, out, captured = _import_cli(
+        tmp_path, capsys, MAPS / "ros" / "tb3_sandbox.yaml", "--robot", "burger"
+    )
+    assert code == 0, captured.err
+    world, _ = load_world_checked(out)
+    assert (world.width, world.height, world.cell_size_m) == (67, 63, 0.1)
+    assert world.metadata["crop_px"] == [131, 137, 134, 125]
+    assert world.metadata["origin"][:2] == pytest.approx([-10 + 131 * 0.05, -10 + 137 * 0.05])
+    assert (
+        "cropped to the 134x125 pixels of the map's known area plus 0.5 m (of 384x384, 94% unknown)"
+        in captured.out
+    )
+    assert "--no-crop keeps the whole map" in captured.out
+    code, out, captured = _import_cli(
+        tmp_path, capsys, MAPS / "ros" / "tb3_sandbox.yaml", "--robot", "burger", "--no-crop"
+    )
+    assert code == 0, captured.err
+    assert load_world_checked(out)[0].obstacles.shape == (192, 192) and "cropped" not in captured.out
+
+
+def test_a_plain_image_is_not_cropped_unless_asked(tmp_path, capsys):
+    image = np.zeros((12, 12), dtype=np.uint8)
+    image[3:9, 3:9] = 255
+    cv2.imwrite(str(tmp_path / "room.png"), image)
+    for extra, shape in (([], (12, 12)), (["--crop"], (6, 6))):
+        code, out, captured = _import_cli(tmp_path, capsys, tmp_path / "room.png", *extra)
+        assert code == 0, captured.err
+        assert load_world_checked(out)[0].obstacles.shape == shape
 
 
 def test_shared_ros_maps_import_at_the_sizes_expected():
@@ -106,17 +154,19 @@ def test_ros_start_and_goal_are_metres_in_the_map_frame():
     assert world.metadata["origin"] == [2.0, 3.0, 1.0]
     assert any("yaw 1 rad turns the grid" in note for note in notes)
     # Without the turn the start would lie off the map: the yaw is applied, not ignored.
-    with pytest.raises(WorldError, match="off the 10x10 world"):
+    with pytest.raises(
+        WorldError, match=r"the start \(2.05, 3.05\) m is off the map, which is 1 x 1 m from its origin"
+    ):
         import_ros(MAPS / "ros" / "testmap.yaml", start_m=(2.05, 3.05), goal_m=goal)
 
 
-def test_ros_start_on_an_obstacle_names_the_option_and_the_cell(tmp_path, capsys):
+def test_ros_start_on_an_obstacle_is_named_in_map_metres(tmp_path, capsys):
     x, y = _testmap_point(0.05, 0.95)
     code, _, captured = _import_cli(
         tmp_path, capsys, MAPS / "ros" / "testmap.yaml", "--start", f"{x!r},{y!r}"
     )
     assert code == 2
-    assert f"--start {x:g},{y:g} m is cell [0, 9], which is an obstacle" in captured.err
+    assert f"the start ({x:.6g}, {y:.6g}) m is inside an obstacle" in captured.err
 
 
 def test_negative_map_frame_positions_parse(tmp_path, capsys):
@@ -126,6 +176,7 @@ def test_negative_map_frame_positions_parse(tmp_path, capsys):
         MAPS / "ros" / "tb3_sandbox.yaml",
         "--cell-size",
         "0.1",
+        "--no-crop",
         "--start",
         "-1.5,0",
         "--goal",
@@ -138,18 +189,25 @@ def test_negative_map_frame_positions_parse(tmp_path, capsys):
     assert world.goal == (115, 105)
 
 
-def test_crop_keeps_every_free_pixel_and_moves_the_origin():
+def test_crop_keeps_the_known_area_and_a_margin_and_moves_the_origin():
     full, _ = import_ros(MAPS / "ros" / "tb3_sandbox.yaml", cell_size_m=0.05 * 4)
     cropped, notes = import_ros(MAPS / "ros" / "tb3_sandbox.yaml", crop=True)
     ros_map = read_ros_map(MAPS / "ros" / "tb3_sandbox.yaml")
-    assert cropped.obstacles.shape == (102, 109)
-    assert (~cropped.obstacles).sum() == (~ros_map.occupied).sum()
-    assert cropped.metadata["origin"][:2] == pytest.approx([-10 + 143 * 0.05, -10 + 149 * 0.05])
+    # The known pixels span x 141..254 and y 137 + 10 .. 251 - 10 (y up); 10 px (0.5 m) more each side.
+    ys, xs = np.nonzero(ros_map.known)
+    assert (xs.min(), ys.min(), xs.max(), ys.max()) == (141, 147, 254, 251)
+    assert cropped.obstacles.shape == (125, 134)
+    assert (~cropped.obstacles).sum() == (~ros_map.occupied).sum()  # not a free pixel lost
+    assert cropped.metadata["origin"][:2] == pytest.approx([-10 + 131 * 0.05, -10 + 137 * 0.05])
+    assert cropped.obstacles[:10].all() and cropped.obstacles[-10:].all()  # the margin: unknown, so obstacle
     assert any("cropped" in note for note in notes)
     assert full.obstacles.shape == (96, 96)
     # The same map-frame position lands on the same spot in both.
     same, _ = import_ros(MAPS / "ros" / "tb3_sandbox.yaml", crop=True, start_m=(-1.5, 0.0), goal_m=(1.5, 0.5))
-    assert same.start == (round((-1.5 + 2.85) / 0.05), round((0.0 + 2.55) / 0.05))
+    assert same.start == (
+        39,
+        63,
+    )  # (-1.5 + 3.45) / 0.05 and (0 + 3.15) / 0.05: cell edges, the cells from them
 
 
 def test_resampling_marks_a_cell_occupied_if_any_pixel_is():

@@ -11,7 +11,9 @@ occupancy in percent (0..100; larger values are unknown). The world keeps the ma
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,10 +22,18 @@ import cv2
 import numpy as np
 import yaml
 
-from iqlsim.worlds.cspace import RobotSize
+from iqlsim.worlds.cspace import RobotSize, bottleneck, clearance_cells
+from iqlsim.worlds.frames import MAP, Frame
 from iqlsim.worlds.inputs import InputError, load_yaml, read_image, read_text, shown
-from iqlsim.worlds.occupancy import build_world, check_size, crop_to_free, resample_any, robot_cell_size
-from iqlsim.worlds.world import CELL_SIZE_RANGE_M, Problem, World, WorldError, safe_name
+from iqlsim.worlds.occupancy import (
+    build_world,
+    cells_for,
+    check_size,
+    resample_any,
+    robot_cell_size,
+    smallest_cell_size,
+)
+from iqlsim.worlds.world import CELL_SIZE_RANGE_M, MAX_SIDE_CELLS, Problem, World, WorldError, safe_name
 
 MODES = ("trinary", "scale", "raw")
 DEFAULT_OCCUPIED_THRESH = 0.65
@@ -57,6 +67,9 @@ class RosMap:
     negate: int
     occupied_thresh: float
     free_thresh: float
+    known: np.ndarray | None = None
+    """Bool [y, x] like ``occupied``: True where the map knows the pixel (free or occupied,
+    map_server's 0 to 100), False where it is unknown (-1)."""
 
 
 def _mark(node: yaml.Node | None) -> tuple[int | None, int | None]:
@@ -180,12 +193,12 @@ def read_ros_map(path: str | Path) -> RosMap:
     except InputError as exc:
         bad("image", f"the image {exc.where}: {exc.message}", exc.fix)
         raise WorldError(path, problems) from None
-    occupied_top_down = occupied_pixels(
+    free_top_down, known_top_down = classify_pixels(
         pixels, mode, bool(negate), thresholds["occupied_thresh"], thresholds["free_thresh"]
     )
     yaw = float(origin[2]) if len(origin) == 3 else 0.0
     return RosMap(
-        occupied=np.flipud(occupied_top_down),
+        occupied=np.flipud(~free_top_down),
         resolution_m=float(resolution),
         origin=(float(origin[0]), float(origin[1]), yaw),
         image=image,
@@ -193,6 +206,7 @@ def read_ros_map(path: str | Path) -> RosMap:
         negate=int(negate),
         occupied_thresh=thresholds["occupied_thresh"],
         free_thresh=thresholds["free_thresh"],
+        known=np.flipud(known_top_down),
     )
 
 
@@ -200,6 +214,14 @@ def occupied_pixels(
     pixels: np.ndarray, mode: str, negate: bool, occupied_thresh: float, free_thresh: float
 ) -> np.ndarray:
     """Bool [row, col] (top row first): True where a pixel is not free (occupied or unknown)."""
+    return ~classify_pixels(pixels, mode, negate, occupied_thresh, free_thresh)[0]
+
+
+def classify_pixels(
+    pixels: np.ndarray, mode: str, negate: bool, occupied_thresh: float, free_thresh: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bool [row, col] arrays (top row first): which pixels are free, and which are known (free,
+    occupied or, in ``scale`` mode, in between: anything but map_server's unknown -1)."""
     full = float(np.iinfo(pixels.dtype).max) if np.issubdtype(pixels.dtype, np.integer) else 1.0
     alpha_opaque = np.ones(pixels.shape[:2], dtype=bool)
     if pixels.ndim == 3:
@@ -217,12 +239,14 @@ def occupied_pixels(
         shade = pixels.astype(np.float64) / full
     if mode == "raw":
         percent = np.round(shade * 255)
-        return ~((percent <= 100) & (percent / 100 < free_thresh))
+        known = percent <= 100
+        return known & (percent / 100 < free_thresh), known
     probability = shade if negate else 1.0 - shade
     free = probability < free_thresh
     if mode == "scale":
         free &= alpha_opaque  # scale mode reads a transparent pixel as unknown
-    return ~free
+        return free, alpha_opaque.copy()
+    return free, free | (probability > occupied_thresh)
 
 
 def _metres(
@@ -237,6 +261,143 @@ def _metres(
     return (
         math.floor(dx / cell_size_m + _EDGE_EPS),
         math.floor(dy / cell_size_m + _EDGE_EPS),
+    )
+
+
+CROP_MARGIN_M = 0.5
+"""How much unknown space the default crop keeps around the map's known area (free and occupied
+pixels), each side: enough to show the outer walls whole with a little of the unknown beyond,
+so the picture frames the map, without the large unknown field SLAM maps are mostly made of.
+Planning is the same either way: the unknown is obstacle, and so is the outside of the grid."""
+
+
+def known_box(known: np.ndarray, resolution_m: float) -> tuple[int, int, int, int] | None:
+    """(x, y, width, height) in pixels (y up) of the box around the known pixels grown by
+    :data:`CROP_MARGIN_M` each side and clipped to the map; None if the map knows no pixel."""
+    ys, xs = np.nonzero(known)
+    if xs.size == 0:
+        return None
+    margin = math.ceil(CROP_MARGIN_M / resolution_m - 1e-9)
+    height, width = known.shape
+    x0, y0 = max(0, int(xs.min()) - margin), max(0, int(ys.min()) - margin)
+    x1, y1 = min(width, int(xs.max()) + 1 + margin), min(height, int(ys.max()) + 1 + margin)
+    return x0, y0, x1 - x0, y1 - y0
+
+
+def _shown_m(point) -> str:
+    """A map-frame position as messages write it: ``(1.1, -0.45) m``."""
+    return f"({float(point[0]):.6g}, {float(point[1]):.6g}) m"
+
+
+def _to_map(frame: Frame, grid_point) -> tuple[float, float]:
+    x, y = frame.points_out(np.array([grid_point], dtype=float))[0]
+    return float(round(x, 9)), float(round(y, 9))
+
+
+def _cell_centre_m(frame: Frame, cell: tuple[int, int], cell_size_m: float) -> tuple[float, float]:
+    return _to_map(frame, ((cell[0] + 0.5) * cell_size_m, (cell[1] + 0.5) * cell_size_m))
+
+
+def _check_points_on_map(path: str, ros_map: RosMap, points: dict) -> None:
+    """A given start or goal lies on the map, on a free pixel: else one line in map metres."""
+    height, width = ros_map.occupied.shape
+    for key, point in points.items():
+        px, py = _metres(point, ros_map.origin, ros_map.resolution_m)
+        where = f"the {key} {_shown_m(point)}"
+        if not (0 <= px < width and 0 <= py < height):
+            turned = f", turned by {ros_map.origin[2]:g} rad" if ros_map.origin[2] else ""
+            corner = _shown_m(ros_map.origin[:2])
+            size = f"{width * ros_map.resolution_m:g} x {height * ros_map.resolution_m:g} m"
+            raise WorldError.single(
+                path,
+                None,
+                None,
+                f"{where} is off the map, which is {size} from its origin {corner}{turned} in frame 'map'",
+                f"give a {key} inside the map, in map-frame metres as RViz shows them",
+            )
+        if ros_map.occupied[py, px]:
+            if _inside_an_obstacle(ros_map, px, py):
+                what = "inside an obstacle"
+            else:
+                what = (
+                    "in unknown space, outside the area the map knows (the planner takes it for an obstacle)"
+                )
+            raise WorldError.single(
+                path,
+                None,
+                None,
+                f"{where} is {what}",
+                f"give a {key} in free space, or leave it out to have one picked",
+            )
+
+
+def _inside_an_obstacle(ros_map: RosMap, px: int, py: int) -> bool:
+    """Whether the non-free pixel (px, py) is part of an obstacle: occupied, or unknown space
+    that occupied pixels enclose (SLAM marks a pillar's outline, and its inside stays unknown),
+    rather than unknown space reaching the map's edge, which is the area no scan saw."""
+    if ros_map.known is None or ros_map.known[py, px]:
+        return True
+    _, labels = cv2.connectedComponents((~ros_map.known).astype(np.uint8), connectivity=4)
+    region = labels[py, px]
+    edges = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
+    return not bool((edges == region).any())
+
+
+def _check_robot_room(
+    path: str,
+    obstacles: np.ndarray,
+    cell_size_m: float,
+    frame: Frame,
+    points: dict,
+    cells: dict,
+    robot: RobotSize,
+    grid: str,
+) -> None:
+    """A given start or goal leaves ``robot`` room, and the two are connected for it, on the grid
+    of ``obstacles`` (``grid`` says which, for the message): else one line in map metres."""
+    clearance = clearance_cells(obstacles)
+    for key, cell in cells.items():
+        room = clearance[cell[1], cell[0]] * cell_size_m
+        if room < robot.clearance_m - 1e-9:
+            raise WorldError.single(
+                path,
+                None,
+                None,
+                f"the {key} {_shown_m(points[key])} is {room:.3g} m from an obstacle{grid}; {robot.name} needs "
+                f"{robot.clearance_m:.3g} m",
+                f"give a {key} further from the walls, or leave it out to have one picked",
+            )
+    if len(cells) == 2:
+        way = bottleneck(clearance, cells["start"], cells["goal"])
+        if way.clearance_cells * cell_size_m < robot.clearance_m - 1e-9:
+            narrowest = _cell_centre_m(frame, way.cell, cell_size_m)
+            raise WorldError.single(
+                path,
+                None,
+                None,
+                f"{robot.name} needs {robot.clearance_m:.3g} m from obstacles, but the widest way from the start "
+                f"{_shown_m(points['start'])} to the goal {_shown_m(points['goal'])} narrows to "
+                f"{way.clearance_cells * cell_size_m:.3g} m at {_shown_m(narrowest)}{grid}",
+                "give endpoints in the same open area, or a smaller --robot",
+            )
+
+
+_CELL = re.compile(r"cell \[(-?\d+), (-?\d+)\]")
+
+
+def _cells_to_metres(exc: WorldError, frame: Frame, cell_size_m: float) -> WorldError:
+    """``exc`` with every ``cell [x, y]`` of the grid of ``cell_size_m`` named by its centre in
+    the map frame: a ROS user reads positions in map metres, never in the tool's cells."""
+
+    def metres(match: re.Match) -> str:
+        return "cell at " + _shown_m(_cell_centre_m(frame, (int(match[1]), int(match[2])), cell_size_m))
+
+    return WorldError(
+        exc.path,
+        [
+            dataclasses.replace(p, message=_CELL.sub(metres, p.message), fix=_CELL.sub(metres, p.fix))
+            for p in exc.problems
+        ],
     )
 
 
@@ -255,9 +416,11 @@ def import_ros(
     ``made_for_robot``; otherwise ``robot`` only guides the endpoints picked).
 
     ``start_m`` and ``goal_m`` are positions in metres in the map frame (the frame ROS tools
-    give poses in), so the origin is subtracted before finding the cell. ``crop`` first cuts
-    the map to the box around its free pixels; the world's origin moves with the cut, so map
-    frame positions stay the same. With a ``robot`` the endpoints are cells it fits
+    give poses in), so the origin is subtracted before finding the cell; every message about
+    them names map-frame metres. ``crop`` first cuts the map to the box around its known
+    pixels plus :data:`CROP_MARGIN_M` (``world import`` does by default; its ``--no-crop``
+    keeps the whole map); the world's origin moves with the cut, so map frame positions stay
+    the same. With a ``robot`` the endpoints are cells it fits
     (:func:`worlds.occupancy.build_world`).
     """
     path = str(path)
@@ -265,7 +428,13 @@ def import_ros(
     resolution = ros_map.resolution_m
     cell = resolution if cell_size_m is None else cell_size_m
     height_px, width_px = ros_map.occupied.shape
-    occupied, (crop_x, crop_y) = crop_to_free(ros_map.occupied) if crop else (ros_map.occupied, (0, 0))
+    box = known_box(ros_map.known, resolution) if ros_map.known is not None else None
+    whole = box is None or box == (0, 0, width_px, height_px)
+    if crop and not whole:
+        crop_x, crop_y, crop_w, crop_h = box
+        occupied = ros_map.occupied[crop_y : crop_y + crop_h, crop_x : crop_x + crop_w].copy()
+    else:
+        occupied, (crop_x, crop_y) = ros_map.occupied, (0, 0)
     yaw = ros_map.origin[2]
     shift_x, shift_y = crop_x * resolution, crop_y * resolution  # the crop, along the map's own axes
     origin = (
@@ -273,25 +442,67 @@ def import_ros(
         ros_map.origin[1] + math.sin(yaw) * shift_x + math.cos(yaw) * shift_y,
         yaw,
     )
+    frame = Frame(MAP, *(round(v, 9) for v in origin))
     points = {key: point for key, point in (("start", start_m), ("goal", goal_m)) if point is not None}
+    _check_points_on_map(path, ros_map, points)
     notes = []
-    if robot is not None and made_for_robot and cell_size_m is None:
-        cell, why = robot_cell_size(
-            path,
-            occupied,
-            resolution,
-            robot,
-            lambda size: {key: _metres(point, origin, size) for key, point in points.items()},
-        )
+    strict_robot = robot is not None and made_for_robot
+    if strict_robot and cell_size_m is None:
+        try:
+            cell, why = robot_cell_size(
+                path,
+                occupied,
+                resolution,
+                robot,
+                lambda size: {key: _metres(point, origin, size) for key, point in points.items()},
+            )
+        except WorldError as exc:
+            # No cell size leaves the robot room: say where on the finest grid, the map's own
+            # pixels, if the trouble shows there (a start or goal too near a wall, or a narrow
+            # way between them), else what robot_cell_size found, in metres.
+            pixels = {key: _metres(point, origin, resolution) for key, point in points.items()}
+            _check_robot_room(
+                path,
+                occupied,
+                resolution,
+                frame,
+                points,
+                pixels,
+                robot,
+                f" (on the map's own {resolution:g} m pixels)",
+            )
+            finest = max(1, round(smallest_cell_size(*occupied.shape[::-1], resolution) / resolution))
+            raise _cells_to_metres(exc, frame, round(finest * resolution, 9)) from None
         notes.append(why)
-    check_size(path, occupied, resolution, cell, cropped=crop)
+    _check_size(path, ros_map, occupied, cell, crop, box, whole)
     obstacles = resample_any(occupied, resolution, cell)
     given = {key: f"--{key} {point[0]:g},{point[1]:g} m" for key, point in points.items()}
     cells = {key: _metres(point, origin, cell) for key, point in points.items()}
-    if crop:
+    for key, at in cells.items():
+        if obstacles[at[1], at[0]]:
+            centre = _cell_centre_m(frame, at, cell)
+            raise WorldError.single(
+                path,
+                None,
+                None,
+                f"the {key} {_shown_m(points[key])} is free on the map, but an obstacle overlaps the {cell:g} m cell "
+                f"around it (centre {_shown_m(centre)})",
+                f"give a {key} further from the obstacle, or a finer --cell-size",
+            )
+    if strict_robot:
+        _check_robot_room(path, obstacles, cell, frame, points, cells, robot, f" with {cell:g} m cells")
+    for key, at in cells.items():
+        centre = _cell_centre_m(frame, at, cell)
+        if math.dist(centre, points[key]) > 1e-9:
+            notes.append(
+                f"the {key} {_shown_m(points[key])} is moved to {_shown_m(centre)}, the centre of its {cell:g} m "
+                "cell (plans go from cell centre to cell centre)"
+            )
+    if crop and not whole:
         notes.append(
-            f"cropped to the {occupied.shape[1]}x{occupied.shape[0]} pixels around the free area, "
-            f"from pixel [{crop_x}, {crop_y}] (x, y up); the world's origin is {[round(v, 9) for v in origin[:2]]} m"
+            f"cropped to the {occupied.shape[1]}x{occupied.shape[0]} pixels of the map's known area plus "
+            f"{CROP_MARGIN_M:g} m (of {width_px}x{height_px}, {1 - ros_map.known.mean():.0%} unknown), from pixel "
+            f"[{crop_x}, {crop_y}] (x, y up); the world's origin is {_shown_m(origin[:2])}; --no-crop keeps the whole map"
         )
     if ros_map.origin[2]:
         notes.append(
@@ -299,7 +510,7 @@ def import_ros(
             "every output (plan.json, sim.json, trace.csv) are in map coordinates"
         )
     resampled = "" if cell == resolution else f", resampled to {cell:g} m cells"
-    if crop:
+    if crop and not whole:
         metadata_crop = {"crop_px": [crop_x, crop_y, occupied.shape[1], occupied.shape[0]]}
     else:
         metadata_crop = {}
@@ -320,20 +531,66 @@ def import_ros(
         **metadata_crop,
         **({"imported_for": robot.name} if robot is not None and made_for_robot else {}),
     }
-    world, picked = build_world(
-        path,
-        obstacles,
-        cells.get("start"),
-        cells.get("goal"),
-        given,
-        robot=robot,
-        robot_strict=made_for_robot,
-        name=name or safe_name(Path(path).stem),
-        description=f"ROS map {Path(path).name}: {width_px}x{height_px} px at {ros_map.resolution_m:g} m{resampled}",
-        cell_size_m=float(cell),
-        metadata=metadata,
-    )
-    return world, notes + picked
+    try:
+        world, picked = build_world(
+            path,
+            obstacles,
+            cells.get("start"),
+            cells.get("goal"),
+            given,
+            robot=robot,
+            robot_strict=made_for_robot,
+            name=name or safe_name(Path(path).stem),
+            description=f"ROS map {Path(path).name}: {width_px}x{height_px} px at {ros_map.resolution_m:g} m{resampled}",
+            cell_size_m=float(cell),
+            metadata=metadata,
+        )
+    except WorldError as exc:
+        raise _cells_to_metres(exc, frame, cell) from None
+    return world, notes + [_picked_in_metres(note, frame, world) for note in picked]
+
+
+_PICKED = re.compile(r"(the start |the goal |from )\[(-?\d+), (-?\d+)\]")
+
+
+def _picked_in_metres(note: str, frame: Frame, world: World) -> str:
+    """The importer's note on the endpoints it picked, naming them in map metres (their cells'
+    centres) where it names cells."""
+
+    def metres(match: re.Match) -> str:
+        centre = _cell_centre_m(frame, (int(match[2]), int(match[3])), world.cell_size_m)
+        return f"{match[1]}{_shown_m(centre)}"
+
+    return _PICKED.sub(metres, note).replace("([x, y] cells, ", "(")
+
+
+def _check_size(
+    path: str,
+    ros_map: RosMap,
+    occupied: np.ndarray,
+    cell_size_m: float,
+    crop: bool,
+    box: tuple[int, int, int, int] | None,
+    whole: bool,
+) -> None:
+    """:func:`worlds.occupancy.check_size`, its fix naming the crop as ``world import`` offers it
+    (the default; ``--no-crop`` turns it off) where the crop would make the map fit."""
+    try:
+        check_size(path, occupied, ros_map.resolution_m, cell_size_m, cropped=True)
+    except WorldError as exc:
+        problem = exc.problems[0]
+        fits = (
+            not crop
+            and not whole
+            and max(cells_for(n, ros_map.resolution_m, cell_size_m) for n in box[2:]) <= MAX_SIDE_CELLS
+        )
+        if not fits:
+            raise
+        fix = (
+            f"leave out --no-crop: the crop to the map's known area plus {CROP_MARGIN_M:g} m keeps "
+            f"{box[2]}x{box[3]} pixels; or {problem.fix}"
+        )
+        raise WorldError.single(path, None, None, problem.message, fix) from None
 
 
 def _export_origin(world: World) -> list[float]:

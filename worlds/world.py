@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import re
+import shlex
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -124,21 +125,74 @@ class World:
         return head + "grid: |\n" + grid
 
 
+IMAGE_SUFFIXES = (".png", ".pgm", ".ppm", ".pbm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff")
+_ROS_MAP_KEY = re.compile(
+    r"^(image|resolution|origin|occupied_thresh|free_thresh|negate|mode)\s*:", re.MULTILINE
+)
+_WORLD_KEY = re.compile(r"^grid\s*:", re.MULTILINE)
+
+
+def _map_to_import(path: str | Path, text: str | None) -> WorldError | None:
+    """The one-line error for a map of another tool given where a world file is wanted (a ROS
+    map_server map.yaml, a MovingAI .map, an image): what it is and the command that imports it.
+    None if ``text`` (None: unreadable as text) does not look like one."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".map" or (text is not None and text.lstrip().startswith("type ")):
+        what = "a MovingAI map"
+    elif (
+        text is not None
+        and "image" in {m[1] for m in _ROS_MAP_KEY.finditer(text)}
+        and not _WORLD_KEY.search(text)
+    ):
+        what = "a ROS map_server map"
+    elif suffix in IMAGE_SUFFIXES:
+        what = "an image"
+    else:
+        return None
+    stem = safe_name(Path(path).stem)
+    command = f"iqlsim world import {shlex.quote(str(path))} --out {stem}_world.yaml"
+    return WorldError.single(
+        str(path),
+        None,
+        None,
+        f"this is {what}, not an iqlsim world file",
+        f"import it first: {command}, with --robot NAME for the robot it is for",
+    )
+
+
 def _read_world_text(path: str | Path) -> str:
     try:
         return read_text(path, "world", MAX_WORLD_BYTES, missing="check the path, or name a bundled world")
     except InputError as exc:
+        hint = _map_to_import(path, None) if Path(path).is_file() else None
+        if hint is not None:
+            raise hint from None
         raise WorldError.single(exc.path, exc.line, exc.col, exc.message, exc.fix) from None
 
 
 def load_world(path: str | Path) -> World:
-    """Read and validate a world file; raises :class:`WorldError` naming the file."""
-    return parse_world(_read_world_text(path), str(path))
+    """Read and validate a world file; raises :class:`WorldError` naming the file (for a map of
+    another tool, the command that imports it)."""
+    text = _read_world_text(path)
+    try:
+        return parse_world(text, str(path))
+    except WorldError:
+        hint = _map_to_import(path, text)
+        if hint is not None:
+            raise hint from None
+        raise
 
 
 def load_world_checked(path: str | Path) -> tuple[World, list[Problem]]:
     """Like :func:`load_world`, also returning the warnings of :func:`worlds.check.check_world`."""
-    return parse_world_checked(_read_world_text(path), str(path))
+    text = _read_world_text(path)
+    try:
+        return parse_world_checked(text, str(path))
+    except WorldError:
+        hint = _map_to_import(path, text)
+        if hint is not None:
+            raise hint from None
+        raise
 
 
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")

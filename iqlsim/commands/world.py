@@ -138,9 +138,22 @@ def _write_world(out: str, world: World) -> World:
 
 
 def _summary(out: str, world: World) -> str:
+    from iqlsim.worlds.frames import GRID, world_frame
+
+    frame = world_frame(world)
+    if frame.frame_id == GRID:
+        return (
+            f"wrote {out}: {world.width}x{world.height} cells of {world.cell_size_m:g} m, "
+            f"start {list(world.start)}, goal {list(world.goal)}"
+        )
+    # A ROS world: the endpoints where ROS tools show them, the centres of their cells.
+    start, goal = frame.points_out(
+        [[(v + 0.5) * world.cell_size_m for v in p] for p in (world.start, world.goal)]
+    )
     return (
         f"wrote {out}: {world.width}x{world.height} cells of {world.cell_size_m:g} m, "
-        f"start {list(world.start)}, goal {list(world.goal)}"
+        f"start {list(world.start)} at ({start[0]:.6g}, {start[1]:.6g}) m, "
+        f"goal {list(world.goal)} at ({goal[0]:.6g}, {goal[1]:.6g}) m in frame '{frame.frame_id}'"
     )
 
 
@@ -267,8 +280,11 @@ def run_import(args: argparse.Namespace) -> int:
         raise UsageError("--scen only applies to a MovingAI .map (or add --format movingai)")
     if args.scen is not None and (args.start or args.goal):
         raise UsageError("give either --scen or --start/--goal, not both")
-    if args.crop and fmt == "movingai":
-        raise UsageError("--crop applies to ROS maps and images; crop a MovingAI map by hand")
+    if args.crop is not None and fmt == "movingai":
+        raise UsageError("--crop and --no-crop apply to ROS maps and images; crop a MovingAI map by hand")
+    # A ROS map is cut to its known area plus a margin unless --no-crop (SLAM maps are mostly
+    # unknown space); a plain image has no unknown, and is cut to its free area only if --crop.
+    crop = args.crop if args.crop is not None else fmt == "ros"
     if args.resolution is not None and fmt != "png":
         raise UsageError("--resolution only applies to a plain image; a ROS map.yaml gives its own")
     robot = _robot_size(args.robot)  # without --robot, the default robot guides picked endpoints
@@ -286,7 +302,7 @@ def run_import(args: argparse.Namespace) -> int:
                 args.start,
                 args.goal,
                 name=args.name,
-                crop=args.crop,
+                crop=crop,
                 robot=robot,
                 made_for_robot=args.robot is not None,
             )
@@ -316,7 +332,7 @@ def run_import(args: argparse.Namespace) -> int:
                 _whole(args.start, "--start", what),
                 _whole(args.goal, "--goal", what),
                 name=args.name,
-                crop=args.crop,
+                crop=crop,
                 robot=robot,
                 made_for_robot=args.robot is not None,
             )
@@ -459,7 +475,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="metres a planner cell; ROS and PNG maps are resampled, a cell occupied if any pixel is",
     )
     imp.add_argument(
-        "--crop", action="store_true", help="ROS and PNG: cut the map to the box around its free pixels first"
+        "--crop",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="ROS: cut the map to its known area plus 0.5 m (the default; --no-crop keeps the whole map); "
+        "PNG: cut the image to the box around its free pixels (off unless given)",
     )
     imp.add_argument(
         "--resolution", type=_positive_float, metavar="M", help="metres a pixel of a plain image"

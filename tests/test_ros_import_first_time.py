@@ -1,0 +1,121 @@
+"""A ROS user's first import looks right (issue 22, item 4): positions in map metres, an endpoint
+on an obstacle named as such, snapping said, and a map given where a world is wanted answered
+with the command that imports it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium
+import pytest
+
+import iqlsim  # noqa: F401  (registers the env ids)
+from iqlsim.cli import main
+from iqlsim.worlds.world import WorldError, load_world_checked
+
+MAPS = Path(__file__).parent / "fixtures" / "maps"
+TB3 = MAPS / "ros" / "tb3_sandbox.yaml"
+
+
+def _import(tmp_path, capsys, *args):
+    out = tmp_path / "world.yaml"
+    code = main(["world", "import", str(TB3), *map(str, args), "--out", str(out)])
+    return code, out, capsys.readouterr()
+
+
+@pytest.mark.parametrize("crop", [[], ["--no-crop", "--cell-size", "0.1"]])
+def test_a_goal_on_a_pillar_is_inside_an_obstacle_in_map_metres(tmp_path, capsys, crop):
+    # (1.1, 1.1) m is inside one of tb3_sandbox's pillars: SLAM drew its outline, its inside
+    # stayed unknown. It was "the widest way ... narrows to 0 m at cell [111, 111] of the 0.1 m grid".
+    code, out, captured = _import(
+        tmp_path, capsys, "--robot", "burger", "--start=-1.5,0", "--goal", "1.1,1.1", *crop
+    )
+    assert code == 2 and not out.exists()
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "the goal (1.1, 1.1) m is inside an obstacle" in err, err
+    assert "cell [" not in err
+
+
+def test_a_start_in_unknown_space_outside_the_map_s_area_says_so(tmp_path, capsys):
+    code, _, captured = _import(tmp_path, capsys, "--start", "5,5")
+    assert code == 2
+    assert "the start (5, 5) m is in unknown space, outside the area the map knows" in captured.err
+
+
+def test_a_start_off_the_map_names_its_extent_in_metres(tmp_path, capsys):
+    code, _, captured = _import(tmp_path, capsys, "--start", "30,0")
+    assert code == 2
+    assert (
+        "the start (30, 0) m is off the map, which is 19.2 x 19.2 m from its origin (-10, -10) m"
+        in captured.err
+    )
+
+
+def test_an_endpoint_moved_to_its_cell_centre_is_reported(tmp_path, capsys):
+    # --no-crop keeps the map's origin (-10, -10): -0.5 m falls in the 0.1 m cell [95, 100],
+    # whose centre is -0.45 m. That snap used to be silent.
+    code, out, captured = _import(
+        tmp_path, capsys, "--no-crop", "--cell-size", "0.1", "--start=-0.5,0", "--goal", "1.5,0.5"
+    )
+    assert code == 0, captured.err
+    assert (
+        "the start (-0.5, 0) m is moved to (-0.45, 0.05) m, the centre of its 0.1 m cell (plans go from cell "
+        "centre to cell centre)" in captured.out
+    )
+    assert "the goal (1.5, 0.5) m is moved to (1.55, 0.55) m" in captured.out
+    world, _ = load_world_checked(out)
+    assert world.start == (95, 100)
+    assert (
+        "start [95, 100] at (-0.45, 0.05) m, goal [115, 105] at (1.55, 0.55) m in frame 'map'" in captured.out
+    )
+
+
+def test_an_endpoint_on_a_cell_centre_is_not_reported_as_moved(tmp_path, capsys):
+    code, _, captured = _import(tmp_path, capsys, "--no-crop", "--cell-size", "0.1", "--start=-0.45,0.05")
+    assert code == 0, captured.err
+    assert "moved to" not in captured.out
+
+
+def test_picked_endpoints_are_named_in_map_metres(tmp_path, capsys):
+    code, out, captured = _import(tmp_path, capsys, "--robot", "burger")
+    assert code == 0, captured.err
+    world, _ = load_world_checked(out)
+    (picked,) = [line for line in captured.out.splitlines() if ": picked the" in line]
+    assert "picked the start (1, 2.2) m and the goal (-0.9, -2.2) m (48 moves apart)" in picked, picked
+    assert (world.start, world.goal) == (
+        (44, 53),
+        (25, 9),
+    )  # (44.5 * 0.1 - 3.45, 53.5 * 0.1 - 3.15) = (1, 2.2)
+
+
+HINTS = [
+    (MAPS / "ros" / "tb3_sandbox.yaml", "a ROS map_server map"),
+    (MAPS / "movingai" / "arena.map", "a MovingAI map"),
+    (MAPS / "ros" / "tb3_sandbox.pgm", "an image"),
+]
+
+
+@pytest.mark.parametrize(("source", "what"), HINTS, ids=["ros", "movingai", "image"])
+@pytest.mark.parametrize("command", ["plan", "run", "world validate"])
+def test_a_map_given_as_a_world_says_how_to_import_it(tmp_path, capsys, source, what, command):
+    out = tmp_path / "out"
+    args = ["world", "validate", str(source)] if command == "world validate" else [
+        command, "--world", str(source), "--algo", "shortest", "--out", str(out)
+    ]  # fmt: skip
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    text = (captured.out + captured.err).strip()
+    assert len(text.splitlines()) == 1 and "Traceback" not in text, text
+    assert f"this is {what}, not an iqlsim world file" in text
+    assert f"import it first: iqlsim world import {source} --out {source.stem}_world.yaml" in text
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("env_id", ["iqlsim/Grid-v0", "iqlsim/DiffDrive-v0"])
+@pytest.mark.parametrize(("source", "what"), HINTS[:2], ids=["ros", "movingai"])
+def test_the_gym_envs_given_a_map_say_how_to_import_it(env_id, source, what):
+    with pytest.raises(
+        WorldError, match=f"this is {what}, not an iqlsim world file .import it first: iqlsim world import"
+    ):
+        gymnasium.make(env_id, world=str(source))
