@@ -14,6 +14,7 @@ from iqlsim.sim.controller import PDFollower, advance_waypoint, path_left_m, suf
 from iqlsim.sim.path_file import path_ends_at_goal
 from iqlsim.sim.stepper import Measurement, Stepper
 from iqlsim.worlds import World, parse_world, resolve_world
+from iqlsim.worlds.frames import GRID, Frame, world_frame
 
 #: The observation vector, in order.
 OBSERVATION_FIELDS = (
@@ -134,7 +135,14 @@ class DiffDriveEnv(gymnasium.Env):
     ``Box((11,), float64)``, see ``OBSERVATION_FIELDS``: pose (x, y in metres from the grid's
     bottom-left corner, yaw in radians), forward speed and yaw rate, the two wheel speeds (rad/s),
     the next waypoint (x, y), the path length still to drive through it to the plan's end (m),
-    and 1.0 if that waypoint is the last one, else 0.0. Every bound is finite: x and y within the
+    and 1.0 if that waypoint is the last one, else 0.0. Positions and yaw are in the frame
+    ``grid`` on every world, a ROS import too (``info["frame_id"]`` says so at every step): the
+    frame the physics runs in, in which the bounds below are a box (in a ROS map's frame, turned
+    by its origin's yaw, they would not be). ``trace.csv`` and ``plan.json`` give the same
+    positions in the world's own frame (``map`` for a ROS import, docs/worlds.md, Frames):
+    ``info["world_frame"]`` names it with the grid corner's pose in it, and ``env.unwrapped.frame``
+    (a :class:`worlds.frames.Frame`) turns an observation's points into it:
+    ``frame.points_out(observation[[0, 1]])``, ``frame.yaw_out(observation[2])``. Every bound is finite: x and y within the
     grid (the border walls keep the robot inside it), yaw in [-pi, pi], the speeds within
     ``SPEED_RANGE`` (5) times the robot's limits, the waypoint within the grid (every waypoint
     must lie on it), the path left between 0 and the plan's length plus the grid's diagonal.
@@ -242,6 +250,9 @@ class DiffDriveEnv(gymnasium.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = observation_space(self.config, extent_m, float(self._suffix_m[0]))
         self._stepper = Stepper(self.world, self.config)
+        #: The world's own frame (``map`` for a ROS import, else ``grid``): where trace.csv and
+        #: plan.json put the positions this env observes in the frame ``grid``.
+        self.frame: Frame = world_frame(self.world)
         self._path_xy: list[tuple[float, float]] = []
         #: The last observation as measured, before it was clipped to ``observation_space``.
         self.unclipped_observation: np.ndarray | None = None
@@ -402,6 +413,9 @@ class DiffDriveEnv(gymnasium.Env):
             "reached_goal": reached_goal,
             "failure": failure,
             "observation_clipped": self._clipped,
+            # The observation's frame, and the world's own (docs: Observation Space).
+            "frame_id": GRID,
+            "world_frame": self.frame.to_dict(),  # a new dict each call: a caller may keep or change it
         }
 
 

@@ -34,6 +34,7 @@ from iqlsim.sim.robot import Robot  # noqa: E402
 from iqlsim.sim.scene import build_scene, connect  # noqa: E402
 from iqlsim.sim.trace import Trace  # noqa: E402
 from iqlsim.worlds import World  # noqa: E402
+from iqlsim.worlds.frames import MAP, world_frame  # noqa: E402
 from iqlsim.worlds.render import FREE_RGB, GOAL_RGB, OBSTACLE_RGB, PATH_RGB, START_RGB  # noqa: E402
 
 DRIVEN_RGB = (240, 130, 20)
@@ -362,6 +363,74 @@ def _grid_lines(image, camera: Camera, world: World, depth: np.ndarray | None = 
             _polyline(image, pixels, _visible(camera, depth, pixels, point_depth), GRID_RGB, 1)
 
 
+MAP_AXIS_RGB = (130, 50, 160)
+"""The map-frame metre lines and their labels on a top view of a ROS world."""
+
+
+def _isoline(a: tuple[float, float], d: float, width_m: float, height_m: float) -> np.ndarray | None:
+    """The segment of the line ``a . p = d`` inside the grid's rectangle (two grid points), or None."""
+    points = []
+    if abs(a[1]) > 1e-12:
+        points += [(x, (d - a[0] * x) / a[1]) for x in (0.0, width_m)]
+    if abs(a[0]) > 1e-12:
+        points += [((d - a[1] * y) / a[0], y) for y in (0.0, height_m)]
+    tol = 1e-9 * max(width_m, height_m, 1.0)
+    inside = [(x, y) for x, y in points if -tol <= x <= width_m + tol and -tol <= y <= height_m + tol]
+    if len(inside) < 2:
+        return None
+    inside.sort()
+    first, last = np.array(inside[0]), np.array(inside[-1])
+    if np.allclose(first, last) and len(inside) > 2:
+        last = np.array(max(inside, key=lambda p: (p[1], p[0])))
+    return None if np.allclose(first, last) else np.array([first, last])
+
+
+def _map_axes(image: np.ndarray, camera: Camera, world: World) -> None:
+    """Over a top view of a world imported from a ROS map, the map frame's metres: a thin line
+    every 1, 2 or 5 x 10^k m of map x and of map y (turned with the map's origin yaw), each
+    labelled where it meets the picture's bottom (x) or left (y) edge of the grid, so that a
+    position can be read off the picture in the coordinates RViz shows. Other worlds get none:
+    their frame is the grid, which the cells already measure."""
+    frame = world_frame(world)
+    if frame.frame_id != MAP:
+        return
+    c = world.cell_size_m
+    width_m, height_m = world.width * c, world.height * c
+    corners = frame.points_out([[0.0, 0.0], [width_m, 0.0], [0.0, height_m], [width_m, height_m]])
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    step = nice_length_m(float(max(high - low)), 0.2)
+    cos, sin = math.cos(frame.yaw_rad), math.sin(frame.yaw_rad)
+    scale = _font_scale(camera.width_px)
+    drawn: list[tuple[int, int, int, int]] = []  # label boxes, so that none covers another
+    for axis, normal, offset in ((0, (cos, -sin), frame.x_m), (1, (sin, cos), frame.y_m)):
+        for k in range(math.ceil(low[axis] / step - 1e-9), math.floor(high[axis] / step + 1e-9) + 1):
+            value = round(k * step, 9)
+            segment = _isoline(normal, value - offset, width_m, height_m)
+            if segment is None:
+                continue
+            pixels, _ = camera.project(_on_floor(segment, 0.004))
+            if not np.all(np.isfinite(pixels)):
+                continue
+            p, q = np.round(pixels).astype(int)
+            cv2.line(image, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), MAP_AXIS_RGB, 1, cv2.LINE_AA)
+            # x labels at the end nearer the bottom of the picture, y labels nearer its left.
+            end = pixels[int(np.argmax(pixels[:, 1]))] if axis == 0 else pixels[int(np.argmin(pixels[:, 0]))]
+            text = f"{'xy'[axis]} {value:g}"
+            (text_w, text_h), base = cv2.getTextSize(text, FONT, scale, 1)
+            if axis == 0:
+                x0, y0 = int(end[0]) - text_w // 2, int(end[1]) - 4
+            else:
+                x0, y0 = int(end[0]) + 4, int(end[1]) + text_h // 2
+            x0 = min(max(x0, 2), camera.width_px - text_w - 2)
+            y0 = min(max(y0, text_h + 2), camera.height_px - base - 2)
+            box = (x0 - 2, y0 - text_h - 2, x0 + text_w + 2, y0 + base)
+            if any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3] for b in drawn):
+                continue  # (a turned map: two labels meet at a corner; the line says enough)
+            drawn.append(box)
+            cv2.rectangle(image, box[:2], box[2:], KEY_RGB, -1)
+            cv2.putText(image, text, (x0, y0), FONT, scale, MAP_AXIS_RGB, 1, cv2.LINE_AA)
+
+
 def _font_scale(width_px: int) -> float:
     """Hershey text at about 11 px high on a 640 px picture, never below legibility."""
     return min(0.9, max(0.38, 0.42 * width_px / 640))
@@ -416,6 +485,8 @@ def _key_band(width_px: int, world: World, config: SimConfig, px_per_m: float | 
         (robot_w, robot, "robot where it stopped, arrow: heading"),
     ]
     notes = [f"grid: {_metres(world.cell_size_m)} cells"]
+    if px_per_m and world_frame(world).frame_id == MAP:
+        notes.append("purple lines: map frame x, y in m")
     if px_per_m:
         bar_m = nice_length_m((world.width + 2) * world.cell_size_m)
         bar_px = max(1, int(round(bar_m * px_per_m)))
@@ -533,6 +604,7 @@ class SnapshotStudio:
         camera = top_camera(self.client, self.world, width_px or self.config.snapshot_px)
         image, depth = camera.render(self.client, self.renderer)
         _grid_lines(image, camera, self.world)
+        _map_axes(image, camera, self.world)
         _overlay(image, camera, depth, self.world, self.config, planned_m, driven_m, pose)
         if not key:
             return image
