@@ -206,3 +206,42 @@ def test_path_export_writes_each_format(tmp_path, capsys):
         assert main(["path", "export", str(plan_json), "--format", fmt, "--out", str(out)]) == 0
         assert out.read_text() == export_path(PLAN, fmt)
     assert "(echo)" in capsys.readouterr().out
+
+
+def test_the_echo_form_is_rosidl_message_to_yaml_then_echos_separator():
+    """rosidl_runtime_py.convert.message_to_yaml (0.14.0): yaml.dump of the message's fields as
+    OrderedDicts in field order, allow_unicode, width=sys.maxsize, block style; ros2 topic echo
+    then prints end='---\\n' (ros2topic/verb/echo.py)."""
+    import sys
+    from collections import OrderedDict
+
+    class Dumper(yaml.Dumper):  # message_to_yaml registers this representer on yaml.Dumper itself
+        pass
+
+    Dumper.add_representer(
+        OrderedDict,
+        lambda dumper, data: yaml.nodes.MappingNode(
+            "tag:yaml.org,2002:map",
+            [(dumper.represent_data(k), dumper.represent_data(v)) for k, v in data.items()],
+        ),
+    )
+
+    def header():
+        return OrderedDict(stamp=OrderedDict(sec=0, nanosec=0), frame_id="map")
+
+    yaws = [0.0, math.pi / 2, math.pi / 4, math.pi / 4]
+    poses = [
+        OrderedDict(
+            header=header(),
+            pose=OrderedDict(
+                position=OrderedDict(x=x, y=y, z=0.0),
+                orientation=OrderedDict(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)),
+            ),
+        )
+        for (x, y), yaw in zip(PLAN["waypoints_m"], yaws)
+    ]
+    message = OrderedDict(header=header(), poses=poses)
+    printed = yaml.dump(
+        message, Dumper=Dumper, allow_unicode=True, width=sys.maxsize, default_flow_style=False
+    )
+    assert export_path(PLAN, "echo") == printed + "---\n"
