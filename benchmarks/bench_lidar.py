@@ -1,0 +1,109 @@
+"""How long a LiDAR scan takes: ``Lidar.scan`` against a bare ``rayTestBatch`` of the same rays.
+
+    .venv/bin/python benchmarks/bench_lidar.py [--scans 500] [--repeats 5]
+
+For each world (two_walls, and a random 100 x 100 world of 10 % obstacles, 0.5 m cells,
+``worlds.generate.random_world`` seed 0) and each preset sensor (the LDS-01's 360 beams, the
+LMS111's 541, the UTM-30LX's 1,081), the robot stands at ``--scans`` seeded random free cells;
+three loops go over the same poses one after the other:
+
+* ``bare``: ``pybullet.rayTestBatch`` of the scan's rays (prepared beforehand), nothing else;
+* ``cast``: :meth:`Lidar.cast`, the rays from the pose, the batch and its results read into
+  numpy;
+* ``scan``: :meth:`Lidar.scan`, the whole scan with noise (what a run calls).
+
+The figure is CPU time per scan, the best of ``--repeats`` (the machine is shared: CPU time,
+and the best of repeats, are what survive its load), and ``scan / bare`` the share the wrapper
+adds to the physics engine's own ray test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from iqlsim.sim.bullet import pybullet
+from iqlsim.sim.config import SimConfig
+from iqlsim.sim.lidar import RAY_MASK, SENSORS, Lidar
+from iqlsim.sim.stepper import Stepper
+from iqlsim.worlds import resolve_world
+from iqlsim.worlds.generate import random_world
+
+
+def poses(world, count: int, rng: np.random.Generator) -> np.ndarray:
+    free = np.argwhere(~world.obstacles)  # [y, x]
+    picked = free[rng.integers(0, len(free), count)]
+    c = world.cell_size_m
+    return np.column_stack(
+        [(picked[:, 1] + 0.5) * c, (picked[:, 0] + 0.5) * c, rng.uniform(-np.pi, np.pi, count)]
+    )
+
+
+def cpu_per_call(repeats: int, calls) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.process_time()
+        calls()
+        best = min(best, time.process_time() - start)
+    return best
+
+
+def bench(world, sensor: str, scans: int, repeats: int) -> dict:
+    stepper = Stepper(world, SimConfig())
+    stepper.reset(*world.cell_centre_m(*world.start), 0.0)
+    config = SENSORS[sensor]
+    lidar = Lidar(stepper.client, config, obstacle_height_m=0.3, rng=np.random.default_rng(0))
+    at = poses(world, scans, np.random.default_rng(1))
+    rays = []
+    for x, y, yaw in at:  # the same rays the scans cast, prepared outside the timing
+        lidar.cast(x, y, yaw)
+        rays.append((lidar._from.copy(), lidar._to.copy()))
+    client_id = stepper.client._client
+
+    def bare():
+        for frm, to in rays:
+            pybullet.rayTestBatch(frm, to, collisionFilterMask=RAY_MASK, physicsClientId=client_id)
+
+    def cast():
+        for x, y, yaw in at:
+            lidar.cast(x, y, yaw)
+
+    def scan():
+        for x, y, yaw in at:
+            lidar.scan(x, y, yaw)
+
+    figures = {
+        name: cpu_per_call(repeats, work) / scans * 1e3
+        for name, work in (("bare", bare), ("cast", cast), ("scan", scan))
+    }
+    stepper.client.disconnect()
+    return {
+        "world": world.name,
+        "size": f"{world.width}x{world.height}",
+        "sensor": sensor,
+        "beams": config.beams,
+        **figures,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scans", type=int, default=500)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    worlds = [resolve_world("two_walls"), random_world(100, 100, 0.1, np.random.default_rng(0))]
+    print("| world | size | sensor | beams | bare rayTestBatch ms | cast ms | scan ms | scan / bare |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for world in worlds:
+        for sensor in ("lds01", "lms111", "utm30lx"):
+            row = bench(world, sensor, args.scans, args.repeats)
+            print(
+                f"| {row['world']} | {row['size']} | {row['sensor']} | {row['beams']} | {row['bare']:.3f} | "
+                f"{row['cast']:.3f} | {row['scan']:.3f} | {row['scan'] / row['bare']:.2f} |"
+            )
+
+
+if __name__ == "__main__":
+    main()
