@@ -83,6 +83,10 @@ def shared_maps(folder: Path) -> list[World]:
     worlds = []
     for source in sources:
         extra = ["--cell-size", str(CELL_SIZE[source.stem])] if source.stem in CELL_SIZE else []
+        if source.suffix == ".yaml":
+            # The committed report (docs/results/maps) was made before ROS imports were cut to
+            # their known area by default: keep its worlds whole.
+            extra.append("--no-crop")
         target = folder / f"{source.stem}.yaml"
         with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
             code = iqlsim_main(["world", "import", str(source), *extra, "--out", str(target)])
