@@ -103,15 +103,21 @@ def bare_loop(world, waypoints, config: SimConfig, run) -> tuple[float, float, b
         stepper.close()
 
 
-def clearance_query_us(world, config: SimConfig, queries: int = 2000) -> float:
+def clearance_query_us(world, config: SimConfig, queries: int = 2000) -> tuple[float, float]:
+    """Microseconds of one clearance query at the start: (asked afresh of the footprint index,
+    as the run's first query is; reusing the candidates of a point nearby, as most are)."""
     stepper = Stepper(world, config)
     try:
         x, y = world.cell_centre_m(*world.start)
         stepper.reset(x, y, 0.0)
-        start = time.perf_counter()
-        for _ in range(queries):
-            stepper.scene.clearance_m(stepper.robot.body, x, y, config.chassis_radius_m)
-        return (time.perf_counter() - start) / queries * 1e6
+        scene, body, reach = stepper.scene, stepper.robot.body, config.footprint_radius_m + 1e-6
+        costs = []
+        for query in (scene.queried_clearance_m, scene.clearance_m):
+            start = time.perf_counter()
+            for _ in range(queries):
+                query(body, x, y, reach)
+            costs.append((time.perf_counter() - start) / queries * 1e6)
+        return costs[0], costs[1]
     finally:
         stepper.close()
 
@@ -141,7 +147,7 @@ def main() -> None:
     print()
     print(
         f"{'world':<18}{'bodies':>7}{'boxes':>7}{'sim s':>8}{'wall s':>9}{'real-time x':>13}"
-        f"{'CPU x':>8}{'bare loop CPU x':>17}{'inside / bare':>15}{'same':>6}{'clearance us':>14}"
+        f"{'CPU x':>8}{'bare loop CPU x':>17}{'inside / bare':>15}{'same':>6}{'clearance us (fresh, reused)':>30}"
     )
     worlds = [resolve_world(name) for name in WORLDS]
     for size in (int(text) for text in args.sizes.split(",") if text):
@@ -163,11 +169,12 @@ def main() -> None:
         bare_cpu_s = min(b[1] for b in bares)
         inside = float(np.median([b[1] / r[1] for r, b in zip(runs, bares)]))
         same = "yes" if all(b[2] for b in bares) else "NO"
-        query_us = clearance_query_us(world, config)
+        fresh_us, reused_us = clearance_query_us(world, config)
         bodies, boxes = scene_size(world, config)
         print(
             f"{world.name:<18}{bodies:>7}{boxes:>7}{sim_s:>8.1f}{wall_s:>9.2f}{sim_s / wall_s:>13.1f}"
-            f"{sim_s / cpu_s:>8.1f}{sim_s / bare_cpu_s:>17.1f}{inside:>14.2f}x{same:>6}{query_us:>14.1f}",
+            f"{sim_s / cpu_s:>8.1f}{sim_s / bare_cpu_s:>17.1f}{inside:>14.2f}x{same:>6}"
+            f"{fresh_us:>22.1f}, {reused_us:>5.1f}",
             flush=True,
         )
         if world.name in WORLDS:
