@@ -15,6 +15,11 @@ three loops go over the same poses one after the other:
 The figure is CPU time per scan, the best of ``--repeats`` (the machine is shared: CPU time,
 and the best of repeats, are what survive its load), and ``scan / bare`` the share the wrapper
 adds to the physics engine's own ray test.
+
+Beside them, what the robot's belief (:mod:`worlds.belief`) costs with those scans: ``fold``,
+:meth:`Belief.fold_scan` of one scan (the traversal of every beam, the marks, the evidence), and
+``snapshot``, :meth:`Belief.snapshot` (the thresholded world, its configuration space for the
+Burger's 0.205 m and the changed cells), timed over the same scans.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from iqlsim.sim.config import SimConfig
 from iqlsim.sim.lidar import RAY_MASK, SENSORS, Lidar
 from iqlsim.sim.stepper import Stepper
 from iqlsim.worlds import resolve_world
+from iqlsim.worlds.belief import Belief
 from iqlsim.worlds.generate import random_world
 
 
@@ -74,10 +80,22 @@ def bench(world, sensor: str, scans: int, repeats: int) -> dict:
         for x, y, yaw in at:
             lidar.scan(x, y, yaw)
 
-    figures = {
-        name: cpu_per_call(repeats, work) / scans * 1e3
-        for name, work in (("bare", bare), ("cast", cast), ("scan", scan))
-    }
+    recorded = [lidar.scan(x, y, yaw) for x, y, yaw in at]
+    belief = Belief(world, clearance_m=0.205)
+
+    def fold():
+        for one in recorded:
+            belief.fold_scan(one.origin_m, one.beam_ends_m(), one.hit)
+
+    snapshots = max(1, scans // 10)
+
+    def snapshot():
+        for _ in range(snapshots):
+            belief.snapshot()
+
+    work = (("bare", bare), ("cast", cast), ("scan", scan), ("fold", fold))
+    figures = {name: cpu_per_call(repeats, calls) / scans * 1e3 for name, calls in work}
+    figures["snapshot"] = cpu_per_call(repeats, snapshot) / snapshots * 1e3
     stepper.client.disconnect()
     return {
         "world": world.name,
@@ -94,14 +112,17 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     worlds = [resolve_world("two_walls"), random_world(100, 100, 0.1, np.random.default_rng(0))]
-    print("| world | size | sensor | beams | bare rayTestBatch ms | cast ms | scan ms | scan / bare |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print(
+        "| world | size | sensor | beams | bare rayTestBatch ms | cast ms | scan ms | scan / bare | belief fold ms | belief snapshot ms |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for world in worlds:
         for sensor in ("lds01", "lms111", "utm30lx"):
             row = bench(world, sensor, args.scans, args.repeats)
             print(
                 f"| {row['world']} | {row['size']} | {row['sensor']} | {row['beams']} | {row['bare']:.3f} | "
-                f"{row['cast']:.3f} | {row['scan']:.3f} | {row['scan'] / row['bare']:.2f} |"
+                f"{row['cast']:.3f} | {row['scan']:.3f} | {row['scan'] / row['bare']:.2f} | {row['fold']:.3f} | "
+                f"{row['snapshot']:.3f} |"
             )
 
 
