@@ -4,17 +4,22 @@ Start and goal sit in opposite corners (bottom-left and top-right) so that the p
 the whole grid to cross. A random world draws each cell as an obstacle with probability
 ``density`` from the given ``rng`` (the start's and goal's neighbours are kept free); when no draw out of ``MAX_DRAWS`` connects start and goal,
 the last draw gets a random monotone corridor carved through it, so the result depends on the
-seed alone.
+seed alone. :func:`with_walkers` adds a group of seeded random walkers (worlds/dynamics.py).
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from iqlsim.worlds.dynamics import Dynamics, WalkerSpec, expand_walkers
 from iqlsim.worlds.lattice import reachable
 from iqlsim.worlds.world import DEFAULT_CELL_SIZE_M, World
 
 MAX_DRAWS = 100
+WALKER_SPEED_M_S = 1.0
+"""The speed ``world new --walkers`` gives its walkers: an unhurried indoor walk."""
 
 
 def _corners(width: int, height: int) -> tuple[tuple[int, int], tuple[int, int]]:
@@ -92,3 +97,12 @@ def random_world(
             "obstacle_fraction": round(float(obstacles.mean()), 4),
         },
     )
+
+
+def with_walkers(world: World, count: int, seed: int, speed_m_s: float = WALKER_SPEED_M_S) -> World:
+    """``world`` with a ``walkers:`` group of ``count`` over the whole grid, seeded by ``seed``
+    (as a world file declaring it reads back). Raises ValueError if the grid has too few cells
+    for them to set off from."""
+    spec = WalkerSpec(count=count, speed=float(speed_m_s), seed=seed)
+    bodies = expand_walkers(spec, 0, world.obstacles, world.cell_size_m, world.start, world.goal)
+    return dataclasses.replace(world, dynamics=Dynamics(walkers=(spec,), bodies=bodies))

@@ -23,6 +23,10 @@ GOAL_RGB = (215, 40, 40)
 PATH_RGB = (30, 90, 220)
 OUTLINE_RGB = (255, 255, 255)
 TEXT_RGB = (20, 20, 20)
+MOVING_RGB = (235, 130, 25)
+"""A moving obstacle (worlds/dynamics.py), drawn where it is at t = 0, and its path."""
+UNKNOWN_RGB = (150, 60, 175)
+"""An obstacle the planner's map does not show: filled if there from t = 0, crossed if it appears later."""
 MIN_GRID_PX = 10
 """Below this many pixels a cell, grid lines would hide the cells, so they are left out."""
 MIN_MARKER_RADIUS_PX = 5
@@ -99,6 +103,7 @@ def render_world(
     grid_lines: bool = True,
     inflated: np.ndarray | None = None,
     field_label: tuple[str, ...] = (),
+    dynamics: bool = True,
 ) -> np.ndarray:
     """Draw ``world`` as an RGB uint8 image of ``height * cell_px`` rows.
 
@@ -107,7 +112,9 @@ def render_world(
     a colour bar added to the right of the grid, labelled ``field_label`` (what it is and its unit,
     a short line each); ``inflated`` [y, x] marks free cells that the
     robot's size closes (drawn light). Grid lines are skipped for cells smaller than
-    ``MIN_GRID_PX`` pixels.
+    ``MIN_GRID_PX`` pixels. ``dynamics``: draw the world's moving obstacles (orange: each
+    path, with an arrow the way it sets off, and the body where it is at t = 0) and the ones
+    unknown to the planner (purple: filled if there from the start, crossed if they appear later).
     """
     if cell_px < 1:
         raise ValueError(f"cell_px must be at least 1, got {cell_px}")
@@ -129,6 +136,9 @@ def render_world(
         image[:, ::cell_px] = GRID_RGB
         image[-1, :] = GRID_RGB
         image[:, -1] = GRID_RGB
+
+    if dynamics and not world.dynamics.empty:
+        _draw_dynamics(image, world, cell_px)
 
     if path:
         points = np.array([cell_centre_px(world, x, y, cell_px) for x, y in path], dtype=np.int32)
@@ -158,3 +168,52 @@ def render_world(
         bar = _colour_bar(image.shape[0], cell_px, low, high, field_label)
         image = np.concatenate([image, bar], axis=1)
     return image
+
+
+SUBPIXEL_BITS = 4
+"""opencv draws at 1/16 px (its ``shift``): a body's outline falls where its metres put it."""
+
+
+def _px(world: World, points_m: np.ndarray, cell_px: int) -> np.ndarray:
+    """Metres from the grid's corner [N, 2] to opencv's fixed-point pixel positions [N, 1, 2]."""
+    scale = cell_px / world.cell_size_m * (1 << SUBPIXEL_BITS)
+    points_m = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    columns = points_m[:, 0] * scale
+    rows = (world.height * world.cell_size_m - points_m[:, 1]) * scale
+    return np.round(np.column_stack([columns, rows])).astype(np.int32).reshape(-1, 1, 2)
+
+
+def _draw_dynamics(image: np.ndarray, world: World, cell_px: int) -> None:
+    """Every moving obstacle's path first, then every body, so that no path hides a body."""
+    thickness = max(1, cell_px // 12)
+    bodies = world.dynamics.bodies
+    for body in bodies:
+        if body.kind != "moving":
+            continue
+        legs = body.legs()
+        line = _px(world, np.array([legs[0][0]] + [b for _, b in legs]), cell_px)
+        cv2.polylines(image, [line], False, MOVING_RGB, thickness, cv2.LINE_AA, SUBPIXEL_BITS)
+        (ax, ay), (bx, by) = legs[0]
+        reach = min(1.0, 1.5 * world.cell_size_m / float(np.hypot(bx - ax, by - ay)))
+        tail, head = _px(
+            world, np.array([[ax, ay], [ax + reach * (bx - ax), ay + reach * (by - ay)]]), cell_px
+        )
+        tip = 0.4
+        cv2.arrowedLine(
+            image, tuple(tail[0]), tuple(head[0]), MOVING_RGB, thickness + 1, cv2.LINE_AA, SUBPIXEL_BITS, tip
+        )
+    for body in bodies:
+        outline = _px(world, body.footprint_at(0.0).polygon(), cell_px)
+        if body.kind == "moving":
+            cv2.fillPoly(image, [outline], MOVING_RGB, cv2.LINE_AA, SUBPIXEL_BITS)
+            cv2.polylines(image, [outline], True, OUTLINE_RGB, 1, cv2.LINE_AA, SUBPIXEL_BITS)
+            continue
+        if body.present_at(0.0):
+            cv2.fillPoly(image, [outline], UNKNOWN_RGB, cv2.LINE_AA, SUBPIXEL_BITS)
+        else:  # appears later: its outline, crossed
+            quarter = max(1, len(outline) // 4)
+            corners = outline[::quarter][:4]
+            for a, b in ((0, 2), (1, 3)):
+                start, end = tuple(corners[a, 0]), tuple(corners[b, 0])
+                cv2.line(image, start, end, UNKNOWN_RGB, thickness, cv2.LINE_AA, SUBPIXEL_BITS)
+        cv2.polylines(image, [outline], True, UNKNOWN_RGB, thickness, cv2.LINE_AA, SUBPIXEL_BITS)

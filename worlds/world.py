@@ -18,13 +18,14 @@ from typing import Any
 import numpy as np
 import yaml
 
+from iqlsim.worlds.dynamics import DYNAMIC_KEYS, NO_DYNAMICS, Dynamics, parse_dynamics
 from iqlsim.worlds.inputs import InputError, load_yaml, read_text, shown
 from iqlsim.worlds.lattice import reachable
 from iqlsim.worlds.limits import CELL_SIZE_RANGE_M, DEFAULT_CELL_SIZE_M, MAX_SIDE_CELLS
 
 OBSTACLE, FREE, START, GOAL = "#", ".", "S", "G"
 GRID_CHARS = OBSTACLE + FREE + START + GOAL
-KNOWN_KEYS = ("name", "description", "cell_size", "grid", "start", "goal", "metadata")
+KNOWN_KEYS = ("name", "description", "cell_size", "grid", "start", "goal", "metadata", *DYNAMIC_KEYS)
 UNKNOWN_KEYS_SHOWN = 5
 """Unknown keys listed one by one; past them one line counts the rest (a file of another kind,
 a sweep or robot file, given by mistake, would otherwise be echoed key by key)."""
@@ -88,6 +89,9 @@ class World:
     goal: tuple[int, int]
     source: str = "<memory>"
     metadata: dict[str, Any] = field(default_factory=dict)
+    dynamics: Dynamics = NO_DYNAMICS
+    """Moving and unknown obstacles (worlds/dynamics.py); empty unless the file declares them.
+    The planner plans on ``obstacles`` alone."""
 
     @property
     def width(self) -> int:
@@ -122,7 +126,7 @@ class World:
             doc["metadata"] = self.metadata
         head = yaml.safe_dump(doc, sort_keys=False, allow_unicode=True)
         grid = "".join(f"  {row}\n" for row in self.grid_rows())
-        return head + "grid: |\n" + grid
+        return head + "grid: |\n" + grid + self.dynamics.to_yaml()
 
 
 IMAGE_SUFFIXES = (".png", ".pgm", ".ppm", ".pbm", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff")
@@ -525,6 +529,16 @@ class _Parser:
             if start is not None and goal is not None and start == goal:
                 line, col = _mark(nodes.get("goal"))
                 self.add(line, col, "the start and the goal are the same cell", "put the goal elsewhere")
+        dynamics = parse_dynamics(
+            data,
+            nodes,
+            self.add,
+            obstacles=obstacles,
+            start=start,
+            goal=goal,
+            cell_size_m=cell_size,
+            metadata=metadata,
+        )
         if self.problems:
             raise WorldError(self.path, self.problems)
         assert obstacles is not None and start is not None and goal is not None
@@ -546,6 +560,7 @@ class _Parser:
             goal=goal,
             source=self.path,
             metadata=metadata,
+            dynamics=dynamics,
         )
 
     def _endpoint(self, data, nodes, key, char, marked, width, height):

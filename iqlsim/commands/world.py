@@ -18,7 +18,7 @@ from iqlsim.core.bounds import Bound
 from iqlsim.errors import UsageError
 from iqlsim.io import write_files_atomic, write_png_atomic, write_text_atomic
 from iqlsim.options import InRange
-from iqlsim.worlds.limits import MAX_SIDE_CELLS
+from iqlsim.worlds.limits import MAX_SIDE_CELLS, WALKER_COUNT
 
 if TYPE_CHECKING:  # the formats and numpy load when an action runs, not to build the parser
     import numpy as np
@@ -230,6 +230,8 @@ def run_new(args: argparse.Namespace) -> int:
     if not args.random:
         if args.density is not None or args.seed is not None:
             raise UsageError("--density and --seed only apply to a random world (add --random)")
+        if args.walkers is not None:
+            raise UsageError("--walkers only applies to a random world (add --random; --seed seeds them)")
         world = empty_world(width, height, name=name, cell_size_m=args.cell_size)
     else:
         density = 0.2 if args.density is None else args.density
@@ -238,6 +240,13 @@ def run_new(args: argparse.Namespace) -> int:
             width, height, density, np.random.default_rng(seed), name=name, cell_size_m=args.cell_size
         )
         world.metadata["seed"] = seed
+        if args.walkers is not None:
+            from iqlsim.worlds.generate import with_walkers
+
+            try:
+                world = with_walkers(world, args.walkers, seed)
+            except ValueError as exc:
+                raise UsageError(f"--walkers {args.walkers}: {exc} (give fewer walkers)") from None
     print(_summary(args.out, _write_world(args.out, world)))
     return 0
 
@@ -454,6 +463,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     new.add_argument(
         "--seed", type=_index, metavar="N", help="seed of the random world (0); same seed, same file"
+    )
+    new.add_argument(
+        "--walkers",
+        type=int,
+        action=InRange,
+        bound=WALKER_COUNT,
+        metavar="N",
+        help="add N seeded random walkers (worlds/dynamics.py; --seed seeds them too)",
     )
     new.add_argument(
         "--cell-size", type=_positive_float, default=0.5, metavar="M", help="metres a cell (0.5)"
