@@ -71,7 +71,7 @@ class LidarConfig:
     """A 2D LiDAR: its beams, range, rate, noise and where it sits on the robot.
 
     The defaults are the TurtleBot3's LDS-01 as ROBOTIS's own Gazebo model of the Burger
-    describes it (:data:`SENSORS` ``lds01``)."""
+    describes it, where the Burger carries it (:data:`SENSORS` ``lds01``)."""
 
     model: str = _opt("lds01", "the sensor this configuration describes (a name for the records)")
     beams: int = _opt(
@@ -113,9 +113,9 @@ class LidarConfig:
         0.0, "sensor left of the wheel axle's midpoint (m; negative: right)", Bound(-10.0, 10.0, _MOUNT_WHY)
     )
     mount_height_m: float = _opt(
-        0.171,
+        0.182,
         "height of the scan plane above the floor (m)",
-        Bound(0.0, 10.0, "the bundled robots' sensors sit 0.17 to 0.5 m up", low_open=True),
+        Bound(0.0, 10.0, "the bundled robots' sensors sit 0.13 to 0.45 m up", low_open=True),
     )
 
     def validate(self) -> LidarConfig:
@@ -168,13 +168,15 @@ class LidarConfig:
 # in full and why each robot has the one it has).
 SENSORS: dict[str, LidarConfig] = {
     # ROBOTIS turtlebot3_simulations, turtlebot3_gazebo/models/turtlebot3_burger/model.sdf: 360
-    # samples, 0-6.28 rad, 0.12-3.5 m, 5 Hz, Gaussian noise sd 0.01, base_scan at (-0.032, 0,
-    # 0.171) m from base_footprint. The Waffle Pi's model places it elsewhere (robot presets below).
-    "lds01": LidarConfig("lds01", 360, 360.0, 0.12, 3.5, 5.0, 0.01, -0.032, 0.0, 0.171),
+    # samples, 0-6.28 rad, 0.12-3.5 m, 5 Hz, Gaussian noise sd 0.01. Mounted as on the Burger:
+    # turtlebot3_description's turtlebot3_burger.urdf puts base_scan 0.032 m behind the axle and
+    # 0.172 m above base_link, itself 0.010 m above the floor (the Gazebo model says 0.171 m
+    # above the floor; the description package is the robot's). The Waffle Pi's: robot presets.
+    "lds01": LidarConfig("lds01", 360, 360.0, 0.12, 3.5, 5.0, 0.01, -0.032, 0.0, 0.182),
     # ROBOTIS e-Manual, LDS-02 (TurtleBot3s since 2022): 160-8,000 mm, 360 degrees, 1 degree,
     # "5 Hz or above", +-10 mm (160-300 mm), +-3.0 % (300-6,000 mm). The noise keeps the
     # LDS-01 model's 0.01 m sd: the 3 % is a bound, not a standard deviation.
-    "lds02": LidarConfig("lds02", 360, 360.0, 0.16, 8.0, 5.0, 0.01, -0.032, 0.0, 0.171),
+    "lds02": LidarConfig("lds02", 360, 360.0, 0.16, 8.0, 5.0, 0.01, -0.032, 0.0, 0.182),
     # SICK LMS111-10100 datasheet: 270 degrees, 0.5 (or 0.25) degree, 25 or 50 Hz, 0.5-20 m,
     # statistical error 12 mm (1 sigma). Clearpath's default 2D LiDAR for Jackal (jackal_description
     # accessories.urdf.xacro: JACKAL_LASER_MODEL lms1xx by default) and one of Husky's.
@@ -187,13 +189,14 @@ SENSORS: dict[str, LidarConfig] = {
 }
 
 #: Each bundled robot's sensor (by robot name; a robot not listed gets ``lds01``, the default).
-#: Mount points: the TurtleBot3s' from ROBOTIS's Gazebo models; Jackal's LMS111 on its front
+#: Mount points: the TurtleBot3s' from ROBOTIS's description URDFs; Jackal's LMS111 on its front
 #: mount and Husky's on its top plate are estimates (docs/robots.md).
 ROBOT_SENSORS: dict[str, LidarConfig] = {
     "default": SENSORS["lds01"],
     "burger": SENSORS["lds01"],
-    # turtlebot3_gazebo/models/turtlebot3_waffle_pi/model.sdf: base_scan at (-0.064, 0, 0.122).
-    "waffle_pi": dataclasses.replace(SENSORS["lds01"], mount_x_m=-0.064, mount_height_m=0.122),
+    # turtlebot3_description's turtlebot3_waffle_pi.urdf: base_scan at (-0.064, 0, 0.122) from
+    # base_link, 0.010 m above the floor; the wheels' axle at base_link's x = 0.
+    "waffle_pi": dataclasses.replace(SENSORS["lds01"], mount_x_m=-0.064, mount_height_m=0.132),
     "jackal": SENSORS["lms111"],
     "husky": dataclasses.replace(SENSORS["lms111"], mount_x_m=0.26, mount_height_m=0.45),
 }

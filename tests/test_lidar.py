@@ -133,8 +133,9 @@ def test_every_beam_reads_the_nearest_surface_counter_clockwise_from_angle_min(r
 @pytest.mark.physics
 def test_the_robots_own_body_is_never_hit_even_by_beams_that_cross_it(room):
     place(room, 1.25, 2.25, 0.0)
-    # Mounted 0.3 m behind the axle, outside the 0.1 m chassis: half the beams cross the chassis.
-    behind = dataclasses.replace(EXACT, mount_x_m=-0.3, range_min_m=0.0, range_max_m=20.0)
+    # 0.3 m behind the axle, outside the 0.1 m chassis, and level with it (0.01-0.17 m up): the
+    # forward beams cross the chassis.
+    behind = dataclasses.replace(EXACT, mount_x_m=-0.3, mount_height_m=0.1, range_min_m=0.0, range_max_m=20.0)
     lidar = Lidar(room.client, behind, obstacle_height_m=0.3)
     fractions, bodies = lidar.cast(1.25, 2.25, 0.0)
     assert room.robot.body not in set(bodies.tolist())
@@ -239,7 +240,7 @@ def test_every_bundled_robot_has_its_sensor():
 
 
 def test_a_sensor_above_the_boxes_scans_below_their_tops():
-    assert scan_height_m(SENSORS["lds01"], 0.3) == 0.171
+    assert scan_height_m(SENSORS["lds01"], 0.3) == 0.182
     assert scan_height_m(lidar_for_robot("husky"), 0.3) == 0.15
     assert scan_height_m(lidar_for_robot("husky"), 1.0) == 0.45
 
