@@ -328,6 +328,9 @@ class MovingObstacle:
     mode: str = ONCE
     kind: str = "moving"
     _cumulative_m: tuple[float, ...] = field(init=False, repr=False, compare=False)
+    _legs: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = field(
+        init=False, repr=False, compare=False
+    )
 
     def __post_init__(self):
         if len(self.path_m) < 2:
@@ -340,6 +343,7 @@ class MovingObstacle:
         if any(b <= a for a, b in zip(cumulative, cumulative[1:], strict=False)):
             raise ValueError(f"{self.name}: two consecutive path points are the same")
         object.__setattr__(self, "_cumulative_m", tuple(cumulative))
+        object.__setattr__(self, "_legs", tuple(self.legs()))  # pose_at runs at every physics step
 
     def legs(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
         """The straight legs it travels, in order (``loop``'s closing leg last)."""
@@ -369,7 +373,7 @@ class MovingObstacle:
             arc = math.fmod(travelled, 2.0 * length)
             if arc > length:
                 arc, backwards = 2.0 * length - arc, True
-        legs = self.legs()
+        legs = self._legs
         leg = min(max(bisect_right(self._cumulative_m, arc) - 1, 0), len(legs) - 1)
         (ax, ay), (bx, by) = legs[leg]
         leg_length = self._cumulative_m[leg + 1] - self._cumulative_m[leg]
