@@ -87,7 +87,7 @@ class LidarConfig:
     range_min_m: float = _opt(
         0.12,
         "nearest range measured; nearer surfaces read -inf (m)",
-        Bound(0.0, 100.0, "and below --range-max-m"),
+        Bound(0.0, 100.0, "and below range_max_m"),
     )
     range_max_m: float = _opt(
         3.5,

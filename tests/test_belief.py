@@ -253,3 +253,18 @@ def test_the_lidar_finds_an_obstacle_the_map_lacks_and_one_it_has_that_is_gone()
         assert snapshot.world.metadata["belief"]["seen_occupied_not_in_map"] == 1
     finally:
         stepper.client.disconnect()
+
+
+def test_docs_simulation_lists_every_beliefconfig_range_with_its_reason():
+    from pathlib import Path
+
+    from iqlsim.core.bounds import field_bound
+    from iqlsim.worlds.belief import BeliefConfig
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "simulation.md").read_text(encoding="utf-8")
+    section = text[text.index("## LiDAR") :]
+    for item in dataclasses.fields(BeliefConfig):
+        bound = field_bound(item)
+        if bound is not None:
+            assert f"`BeliefConfig.{item.name}" in section or f"`{item.name}`" in section, item.name
+            assert bound.why in section, item.name

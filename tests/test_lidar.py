@@ -270,3 +270,18 @@ def test_the_laser_scan_fields_are_laserscans():
     assert fields["angle_max"] == pytest.approx(config.angle_max_rad)
     assert fields["ranges"].dtype == np.float32 and len(fields["ranges"]) == 541
     assert fields["scan_time"] == 0.02 and fields["time_increment"] == 0.0
+
+
+def test_docs_simulation_lists_every_lidarconfig_range_with_its_reason():
+    from pathlib import Path
+
+    from iqlsim.core.bounds import field_bound
+    from iqlsim.sim.lidar import LidarConfig
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "simulation.md").read_text(encoding="utf-8")
+    section = text[text.index("## LiDAR") :]
+    for item in dataclasses.fields(LidarConfig):
+        bound = field_bound(item)
+        if bound is not None:
+            assert f"`LidarConfig.{item.name}" in section or f"`{item.name}`" in section, item.name
+            assert bound.why in section, item.name
