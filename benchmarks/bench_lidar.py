@@ -31,7 +31,7 @@ import numpy as np
 
 from iqlsim.sim.bullet import pybullet
 from iqlsim.sim.config import SimConfig
-from iqlsim.sim.lidar import RAY_MASK, SENSORS, Lidar
+from iqlsim.sim.lidar import SENSORS, Lidar, ray_mask
 from iqlsim.sim.stepper import Stepper
 from iqlsim.worlds import resolve_world
 from iqlsim.worlds.belief import Belief
@@ -66,11 +66,11 @@ def bench(world, sensor: str, scans: int, repeats: int) -> dict:
     for x, y, yaw in at:  # the same rays the scans cast, prepared outside the timing
         lidar.cast(x, y, yaw)
         rays.append((lidar._from.copy(), lidar._to.copy()))
-    client_id = stepper.client._client
+    client_id, mask = stepper.client._client, ray_mask()
 
     def bare():
         for frm, to in rays:
-            pybullet.rayTestBatch(frm, to, collisionFilterMask=RAY_MASK, physicsClientId=client_id)
+            pybullet.rayTestBatch(frm, to, collisionFilterMask=mask, physicsClientId=client_id)
 
     def cast():
         for x, y, yaw in at:

@@ -17,7 +17,7 @@ The rays leave from the sensor's mount point on the robot (:class:`LidarConfig`'
 in the robot's frame about the axle midpoint) at the pose the caller gives, level with the
 floor: a 2D LiDAR on a planar robot. They never meet the robot's own body: the batch's collision
 mask leaves out the robot's, its wheels' and the floor's collision groups
-(:mod:`sim.scene`), so the chassis a sensor sits inside or behind is invisible to it (tested).
+(:func:`ray_mask`), so the chassis a sensor sits inside or behind is invisible to it (tested).
 The scan is taken at one instant (a spinning LiDAR's motion during a turn is not modelled).
 
 Noise: Gaussian, sd ``noise_sd_m``, drawn from the numpy ``Generator`` the Lidar was given (one
@@ -39,19 +39,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from iqlsim.core.bounds import Bound, field_bound
-from iqlsim.sim.bullet import pybullet
 from iqlsim.sim.errors import SimError
-from iqlsim.sim.scene import FLOOR_GROUP, ROBOT_GROUP, WHEEL_GROUP
 
 #: pybullet 3.2.7's ``rayTestBatch`` returns no result at all for 16,384 rays or more
 #: (measured: 16,383 rays give 16,383 results, 16,384 give none), and a scan is one batch.
 MAX_BEAMS = 16_383
-#: The rays meet every collision group but the robot's chassis and caster, its wheels and the
-#: floor: obstacles, walls and whatever else a scene adds (moving obstacles) stop them.
-RAY_MASK = ~(ROBOT_GROUP | WHEEL_GROUP | FLOOR_GROUP)
 #: When the sensor sits at or above the tops of the scene's boxes, the scan plane is cast at this
 #: fraction of their height instead (see :func:`scan_height_m`).
 BELOW_TOP_FRACTION = 0.5
+
+
+def ray_mask() -> int:
+    """The rays' collision mask: every group but the robot's chassis and caster, its wheels and
+    the floor (:mod:`sim.scene`), so obstacles, walls and whatever else a scene adds (moving
+    obstacles) stop them. A function, so that the configuration and the presets load without
+    pybullet (a command's options can be built from :class:`LidarConfig` cheaply)."""
+    from iqlsim.sim.scene import FLOOR_GROUP, ROBOT_GROUP, WHEEL_GROUP
+
+    return ~(ROBOT_GROUP | WHEEL_GROUP | FLOOR_GROUP)
 
 
 class LidarError(SimError):
@@ -298,7 +303,10 @@ class Lidar:
             raise LidarError("a noisy LiDAR needs the run's numpy Generator (rng=...), or noise_sd_m 0")
         self._rng = rng
         self._client_id = client._client
+        from iqlsim.sim.bullet import pybullet
+
         self._ray_test_batch = pybullet.rayTestBatch
+        self._mask = ray_mask()
         self.height_m = scan_height_m(config, obstacle_height_m)
         angles = config.angles_rad()
         self._cos, self._sin = np.cos(angles), np.sin(angles)
@@ -335,7 +343,7 @@ class Lidar:
         self._to[:, 0] = sx + reach * dx
         self._to[:, 1] = sy + reach * dy
         results = self._ray_test_batch(
-            self._from, self._to, collisionFilterMask=RAY_MASK, physicsClientId=self._client_id
+            self._from, self._to, collisionFilterMask=self._mask, physicsClientId=self._client_id
         )
         if len(results) != self.config.beams:
             raise LidarError(f"pybullet returned {len(results)} rays for {self.config.beams} beams")

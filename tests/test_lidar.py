@@ -13,13 +13,13 @@ from helpers import grid_world
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.lidar import (
     MAX_BEAMS,
-    RAY_MASK,
     ROBOT_SENSORS,
     SENSORS,
     Lidar,
     LidarError,
     Scan,
     lidar_for_robot,
+    ray_mask,
     resolve_sensor,
     scan_height_m,
 )
@@ -146,7 +146,7 @@ def test_the_robots_own_body_is_never_hit_even_by_beams_that_cross_it(room):
     frm, to = lidar._from.copy(), lidar._to.copy()
     unmasked = room.client.rayTestBatch(frm.tolist(), to.tolist(), collisionFilterMask=-1)
     assert room.robot.body in {r[0] for r in unmasked}
-    assert RAY_MASK & 1  # rays still meet the group every obstacle accepts them in
+    assert ray_mask() & 1  # rays still meet the group every obstacle accepts them in
 
 
 @pytest.mark.physics
@@ -285,3 +285,12 @@ def test_docs_simulation_lists_every_lidarconfig_range_with_its_reason():
         if bound is not None:
             assert f"`LidarConfig.{item.name}" in section or f"`{item.name}`" in section, item.name
             assert bound.why in section, item.name
+
+
+def test_the_configuration_and_presets_load_without_pybullet():
+    import subprocess
+    import sys
+
+    code = "import sys, iqlsim.sim.lidar as m; m.lidar_for_robot('jackal').validate(); print('pybullet' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
