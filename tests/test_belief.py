@@ -162,6 +162,22 @@ def test_the_configuration_space_is_cspaces_and_the_path_ahead_trigger_sees_it()
     assert np.array_equal(planning.obstacles, snapshot.blocked) and planning.goal == ROOM.goal
 
 
+@pytest.mark.filterwarnings("error")
+def test_empty_scans_beams_of_no_length_and_beams_from_far_outside_are_folded_in_quietly():
+    belief = Belief(ROOM)
+    belief.fold_scan(np.array([1.0, 1.0]), np.zeros((0, 2)), np.zeros(0, dtype=bool))
+    belief.fold_scan(np.array([1.0, 1.0]), np.array([[1.0, 1.0]]), np.array([False]))  # too close
+    assert belief.snapshot().changed == frozenset()
+    # From far outside the grid, along the diagonal through the grid's corners, twice: only the
+    # cells (k, k) are passed, and the mapped wall at (6, 6) among them is opened.
+    for _ in range(2):
+        belief.fold_scan(
+            np.array([-50.0, -50.0]), np.array([[60.0, 60.0], [-60.0, -50.0]]), np.array([False, False])
+        )
+    assert belief.snapshot().changed == frozenset({(6, 6)})
+    assert belief.evidence[5, 6] == 2 and belief.evidence[7, 6] == -2  # beside the diagonal: untouched
+
+
 def test_the_same_scans_give_the_same_belief_bit_for_bit():
     rng = np.random.default_rng(3)
     scans = [(rng.uniform(0.5, 2.5, 2), rng.uniform(0, 5, (50, 2)), rng.random(50) < 0.5) for _ in range(10)]

@@ -154,6 +154,7 @@ def _clip_to_box(starts: np.ndarray, ends: np.ndarray, width: float, height: flo
             leave = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t0, t1))
             low, high = np.maximum(low, enter), np.minimum(high, leave)
     meets = low < high
+    low, high = np.where(meets, low, 0.0), np.where(meets, high, 0.0)  # (no inf * 0 for the rest)
     return starts + low[:, None] * d, starts + high[:, None] * d, meets
 
 
