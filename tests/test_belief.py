@@ -284,3 +284,38 @@ def test_docs_simulation_lists_every_beliefconfig_range_with_its_reason():
         if bound is not None:
             assert f"`BeliefConfig.{item.name}" in section or f"`{item.name}`" in section, item.name
             assert bound.why in section, item.name
+
+
+@pytest.mark.physics
+def test_the_door_the_map_lacks_is_seen_from_the_start_and_closes_the_path_ahead():
+    from iqlsim.sim.config import SimConfig
+    from iqlsim.sim.lidar import Lidar, lidar_for_robot
+    from iqlsim.sim.stepper import Stepper
+    from iqlsim.worlds import resolve_world
+
+    given = resolve_world("two_walls_door")  # the map the robot starts with: the doorway open
+    door = given.dynamics.occupied_cells(10.0, given.obstacles.shape, given.cell_size_m)
+    assert {(int(x), int(y)) for y, x in np.argwhere(door)} == {(11, 9), (11, 10)}
+    truth = dataclasses.replace(given, obstacles=given.obstacles | door)  # the door shut, as a wall
+    stepper = Stepper(truth, SimConfig())
+    x_m, y_m = given.cell_centre_m(*given.start)
+    stepper.reset(x_m, y_m, 0.0)
+    try:
+        lidar = Lidar(
+            stepper.client, lidar_for_robot("burger"), obstacle_height_m=0.3, rng=np.random.default_rng(1)
+        )
+        belief = Belief(given, clearance_m=0.205)
+        first = belief.snapshot()
+        for k in range(3):  # three scans from the start, 0.2 s apart (the LDS-01's 5 Hz)
+            scan = lidar.scan(x_m, y_m, 0.0, time_s=0.2 * k)
+            belief.fold_scan(scan.origin_m, scan.beam_ends_m(), scan.hit)
+        snapshot = belief.snapshot()
+        differs = snapshot.world.obstacles != given.obstacles
+        assert {(int(x), int(y)) for y, x in np.argwhere(differs)} == {(11, 9), (11, 10)}
+        assert snapshot.world.dynamics.empty  # the belief is what was seen, not the file's truth
+        straight_on = [(x, 9) for x in range(4, 17)]  # the way through both doorways
+        assert snapshot.changed_on(straight_on)
+        assert not snapshot.changed_on([(x, 17) for x in range(20)])  # far north: unchanged
+        assert not first.changed_on(straight_on)
+    finally:
+        stepper.client.disconnect()

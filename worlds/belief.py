@@ -49,6 +49,7 @@ import numpy as np
 
 from iqlsim.core.bounds import Bound, field_bound
 from iqlsim.worlds.cspace import inflate
+from iqlsim.worlds.dynamics import NO_DYNAMICS
 from iqlsim.worlds.world import World
 
 #: Beams traversed together: bounds the traversal's arrays at this many beams times the grid's
@@ -106,7 +107,8 @@ class BeliefConfig:
 class BeliefSnapshot:
     """The belief at one moment, and what changed since the snapshot before it."""
 
-    #: The belief thresholded: the given world with its obstacles as seen (start as asked).
+    #: The belief thresholded: the given world with its obstacles as seen (start as asked), and
+    #: no moving or unknown obstacles (those are the physics' truth, not the robot's belief).
     world: World
     #: Which cells changed occupancy since the last snapshot (the first: since the given map),
     #: as (x, y) cells.
@@ -319,10 +321,13 @@ class Belief:
             "seen_occupied_not_in_map": int((occupied & ~self.prior.obstacles).sum()),
             "seen_free_in_map": int((~occupied & self.prior.obstacles).sum()),
         }
+        # What the robot believes is static occupancy: the world file's moving and unknown
+        # obstacles (the physics' truth) are not part of it.
         world = dataclasses.replace(
             self.prior,
             obstacles=occupied.copy(),
             start=self.prior.start if start is None else (int(start[0]), int(start[1])),
             metadata=metadata,
+            dynamics=NO_DYNAMICS,
         )
         return BeliefSnapshot(world, changed, blocked, blocked_changed)
