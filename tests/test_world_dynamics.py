@@ -492,3 +492,12 @@ def test_the_schema_refuses_what_the_loader_refuses(entry):
     with pytest.raises(WorldError):
         parse_world(text)
     assert list(_validator().iter_errors(_document(text))), entry
+
+
+@pytest.mark.physics
+def test_driving_a_world_with_moving_obstacles_says_they_are_not_simulated_yet(tmp_path, capsys):
+    for world, says in (("two_walls_crossing", True), ("two_walls", False)):
+        out = tmp_path / world
+        assert main(["run", "--world", world, "--algo", "shortest", "--quiet", "--out", str(out)]) == 0
+        err = capsys.readouterr().err
+        assert ("the simulator does not place or move them yet" in err) == says, err

@@ -128,10 +128,27 @@ def robot_and_world(args: argparse.Namespace, robot_optional: bool = False) -> t
             raise UsageError("--cell-size fit scales the world for a robot: add --robot NAME")
         return None, scaled(world, getattr(args, "cell_size", None), SimConfig())
     config = sim_config_from_args(args, world)
+    say_static_drive(f"iqlsim {getattr(args, 'command', '')}".strip(), world)
     sized = scaled(world, getattr(args, "cell_size", None), config)
     if getattr(args, "cell_size", None) == FIT:
         say_fitted(f"iqlsim {getattr(args, 'command', '')}".strip(), world, sized, config.robot)
     return config, sized
+
+
+def say_static_drive(command: str, world: World) -> None:
+    """On stderr, that a world's moving and unknown obstacles (worlds/dynamics.py) are not in the
+    physics yet: the robot drives the static map, and its figures say nothing about them."""
+    import sys
+
+    if world.dynamics.empty:
+        return
+    count = len(world.dynamics.bodies)
+    print(
+        f"{command}: {world.name} has {count} moving or unknown obstacle{'s' * (count != 1)}; the simulator "
+        "does not place or move them yet, so the robot drives the static map and its figures leave them out "
+        "(docs/worlds.md, 'Moving obstacles')",
+        file=sys.stderr,
+    )
 
 
 def say_fitted(command: str, world: World, sized: World, robot: str) -> None:

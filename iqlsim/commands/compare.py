@@ -20,6 +20,7 @@ from iqlsim.commands.common import (
     planner_config_from_args,
     runs_counted,
     say_fitted,
+    say_static_drive,
     world_robot,
 )
 from iqlsim.core.bounds import Bound
@@ -99,6 +100,9 @@ def run(args: argparse.Namespace) -> int:
     # What each protocol is recorded as (its name, plus any of its options given explicitly).
     labels = [bases[p].protocol for p in protocols]
     robots = _robots(args, worlds)  # checked now, before any training time is spent
+    if robots:
+        for world in worlds:
+            say_static_drive("iqlsim compare", world)
     paths = _paths(args, worlds)
     planning = worlds if not robots else [robots[0].planned_on[w.name] for w in worlds]
     requests = []
