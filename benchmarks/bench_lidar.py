@@ -13,7 +13,8 @@ three loops go over the same poses one after the other:
 * ``scan``: :meth:`Lidar.scan`, the whole scan with noise (what a run calls).
 
 The figure is CPU time per scan, the best of ``--repeats`` (the machine is shared: CPU time,
-and the best of repeats, are what survive its load), and ``scan / bare`` the share the wrapper
+and the best of repeats, are what survive its load; the loops take turns within each repeat),
+and ``scan / bare`` the median over the repeats of each repeat's own ratio: what the wrapper
 adds to the physics engine's own ray test.
 
 Beside them, what the robot's belief (:mod:`worlds.belief`) costs with those scans: ``fold``,
@@ -93,9 +94,16 @@ def bench(world, sensor: str, scans: int, repeats: int) -> dict:
         for _ in range(snapshots):
             belief.snapshot()
 
-    work = (("bare", bare), ("cast", cast), ("scan", scan), ("fold", fold))
-    figures = {name: cpu_per_call(repeats, calls) / scans * 1e3 for name, calls in work}
-    figures["snapshot"] = cpu_per_call(repeats, snapshot) / snapshots * 1e3
+    # The loops take turns within each repeat, so that the machine's load falls on all of them
+    # alike; the ratio is the median of each repeat's own scan / bare.
+    work = {"bare": (bare, scans), "cast": (cast, scans), "scan": (scan, scans), "fold": (fold, scans)}
+    work["snapshot"] = (snapshot, snapshots)
+    times: dict[str, list[float]] = {name: [] for name in work}
+    for _ in range(repeats):
+        for name, (calls, count) in work.items():
+            times[name].append(cpu_per_call(1, calls) / count * 1e3)
+    figures = {name: min(values) for name, values in times.items()}
+    figures["ratio"] = float(np.median(np.array(times["scan"]) / np.array(times["bare"])))
     stepper.client.disconnect()
     return {
         "world": world.name,
@@ -121,7 +129,7 @@ def main() -> None:
             row = bench(world, sensor, args.scans, args.repeats)
             print(
                 f"| {row['world']} | {row['size']} | {row['sensor']} | {row['beams']} | {row['bare']:.3f} | "
-                f"{row['cast']:.3f} | {row['scan']:.3f} | {row['scan'] / row['bare']:.2f} | {row['fold']:.3f} | "
+                f"{row['cast']:.3f} | {row['scan']:.3f} | {row['ratio']:.2f} | {row['fold']:.3f} | "
                 f"{row['snapshot']:.3f} |"
             )
 
