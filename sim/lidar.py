@@ -216,7 +216,7 @@ def lidar_for_robot(robot: str) -> LidarConfig:
 def resolve_sensor(name: str) -> LidarConfig:
     """A sensor preset by name (:data:`SENSORS`); :class:`LidarError` naming the choices."""
     if name not in SENSORS:
-        raise LidarError(f"--lidar {name[:60]!r}: no such sensor (one of: {', '.join(SENSORS)})")
+        raise LidarError(f"lidar {name[:60]!r}: no such sensor (one of: {', '.join(SENSORS)})")
     return SENSORS[name]
 
 
