@@ -86,15 +86,17 @@ def bare_loop(world, waypoints, config: SimConfig, run) -> tuple[float, float, b
     try:
         start = waypoints[0]
         stepper.reset(float(start[0]), float(start[1]), start_yaw_rad(waypoints))
-        client, body, joints = stepper.client, stepper.robot.body, stepper.robot.wheel_joints
-        set_motors, step_simulation = client.setJointMotorControlArray, client.stepSimulation
+        client_id, body, joints = stepper.robot.client_id, stepper.robot.body, stepper.robot.wheel_joints
+        # The calls as the stepper makes them: pybullet's own, with the client's id.
+        set_motors, step_simulation = pybullet.setJointMotorControlArray, pybullet.stepSimulation
         torque, decimation = pybullet.TORQUE_CONTROL, config.control_decimation
         torques = list(zip(run.trace.torque_left[1:].tolist(), run.trace.torque_right[1:].tolist()))
         wall, cpu = time.perf_counter(), time.process_time()
         for left, right in torques:
+            forces = [left, right]
             for _ in range(decimation):
-                set_motors(body, joints, torque, forces=[left, right])
-                step_simulation()
+                set_motors(body, joints, torque, forces=forces, physicsClientId=client_id)
+                step_simulation(client_id)
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         state = stepper.robot.state()
         same = (state.x_m, state.y_m, state.yaw_rad) == (run.trace.x[-1], run.trace.y[-1], run.trace.yaw[-1])

@@ -36,7 +36,8 @@ def suffix_lengths_m(waypoints_m: np.ndarray) -> np.ndarray:
 def advance_waypoint(
     index: int, x_m: float, y_m: float, waypoints_m: np.ndarray, acceptance_radius_m: float
 ) -> int:
-    """The index of the waypoint to head for next, moving on from ``index`` as far as allowed.
+    """The index of the waypoint to head for next, moving on from ``index`` as far as allowed
+    (``waypoints_m`` an (N, 2) array or a list of (x, y) pairs).
 
     A waypoint other than the last is done once the robot is within the acceptance radius of
     it, or once the robot has passed it (is beyond the line through it perpendicular to the
@@ -44,15 +45,19 @@ def advance_waypoint(
     by a few centimetres would turn round to hit it. The last waypoint is never passed.
     """
     # Asked at every control step: the rows as Python floats (the same doubles), since
-    # unpacking a numpy row and computing on its scalars cost three times as much.
-    waypoints_m = np.asarray(waypoints_m, dtype=float)
+    # unpacking a numpy row and computing on its scalars cost three times as much. A list of
+    # (x, y) pairs (the env keeps one) is read as it is.
+    rows = waypoints_m if isinstance(waypoints_m, list) else None
+    if rows is None:
+        waypoints_m = np.asarray(waypoints_m, dtype=float)
     last = len(waypoints_m) - 1
     while index < last:
-        wx, wy = waypoints_m[index].tolist()
+        wx, wy = rows[index] if rows is not None else waypoints_m[index].tolist()
         if math.hypot(x_m - wx, y_m - wy) <= acceptance_radius_m:
             index += 1
             continue
-        px, py = waypoints_m[index - 1 if index > 0 else index].tolist()
+        previous = index - 1 if index > 0 else index
+        px, py = rows[previous] if rows is not None else waypoints_m[previous].tolist()
         if (x_m - wx) * (wx - px) + (y_m - wy) * (wy - py) > 0:
             index += 1
             continue
@@ -61,8 +66,12 @@ def advance_waypoint(
 
 
 def path_left_m(index: int, x_m: float, y_m: float, waypoints_m: np.ndarray, suffix_m: np.ndarray) -> float:
-    """Distance to drive: straight to waypoint ``index``, then along the plan to its end."""
-    wx, wy = np.asarray(waypoints_m, dtype=float)[index].tolist()
+    """Distance to drive: straight to waypoint ``index``, then along the plan to its end
+    (``waypoints_m`` an (N, 2) array or a list of (x, y) pairs, ``suffix_m`` an array or list)."""
+    if isinstance(waypoints_m, list):
+        wx, wy = waypoints_m[index]
+    else:
+        wx, wy = np.asarray(waypoints_m, dtype=float)[index].tolist()
     return math.hypot(wx - x_m, wy - y_m) + float(suffix_m[index])
 
 

@@ -233,6 +233,10 @@ class DiffDriveEnv(gymnasium.Env):
         # One rule for the env and the simulator: the path's last point lies in the goal cell.
         self.plan_reaches_goal = path_ends_at_goal(self.world, self.waypoints_m)
         self._suffix_m = suffix_lengths_m(self.waypoints_m)
+        # Read at every control step: the rows as Python floats (the same doubles).
+        self._waypoint_rows = [tuple(row) for row in self.waypoints_m.tolist()]
+        self._suffix_rows = self._suffix_m.tolist()
+        self._last_index = len(self.waypoints_m) - 1
         self.time_limit_s = self.config.time_limit_for(float(self._suffix_m[0]))
         if render_mode == "human":
             raise ValueError(HUMAN_RENDER_REFUSAL)
@@ -308,40 +312,11 @@ class DiffDriveEnv(gymnasium.Env):
         self._refuse_if_closed("step")
         cfg = self.config
         torques = np.asarray(action, dtype=np.float64).reshape(2) * cfg.motor_torque_limit_nm
-        measurement = self._stepper.step(float(torques[0]), float(torques[1]))  # saturates them
-        state = measurement.state
-        self._index = advance_waypoint(
-            self._index, state.x_m, state.y_m, self.waypoints_m, cfg.acceptance_radius_m
+        before_m = self._path_left
+        measurement, new_contact, terminated, truncated, failure, reached_goal = self.advance(
+            float(torques[0]), float(torques[1])
         )
-        path_left = self._left(measurement)
-        progress = self._path_left - path_left
-        self._path_left = path_left
-        self._path_xy.append((state.x_m, state.y_m))
-        self.last_measurement = measurement
-
-        new_contact = measurement.in_contact and not self._was_in_contact
-        self._was_in_contact = measurement.in_contact
-        at_end = (
-            self._index == len(self.waypoints_m) - 1
-            and self._distance_to_target(measurement) <= cfg.goal_tolerance_m
-            and abs(state.v_mps) <= cfg.stop_speed_mps
-        )
-        if self._best_path_left - path_left >= cfg.stuck_progress_m:
-            self._best_path_left, self._best_time_s = path_left, measurement.time_s
-
-        terminated = truncated = False
-        failure = None
-        if measurement.in_contact and cfg.collision_policy == "stop":
-            terminated, failure = True, "collision"
-        elif at_end:
-            terminated = True
-            failure = None if self.plan_reaches_goal else "plan_incomplete"
-        elif measurement.time_s - self._best_time_s >= cfg.stuck_time_s:
-            truncated, failure = True, "stuck"
-        elif measurement.time_s >= self.time_limit_s - 1e-9:
-            truncated, failure = True, "timeout"
-        reached_goal = at_end and failure is None
-
+        progress = before_m - self._path_left
         torque_square = (measurement.torque_left_nm**2 + measurement.torque_right_nm**2) * cfg.control_dt_s
         reward = (
             self.progress_reward_per_m * progress
@@ -352,6 +327,62 @@ class DiffDriveEnv(gymnasium.Env):
         observation = self._observation(measurement)
         info = self._info(measurement, reached_goal=reached_goal, failure=failure)
         return observation, float(reward), terminated, truncated, info
+
+    def advance(
+        self, torque_left_nm: float, torque_right_nm: float
+    ) -> tuple[Measurement, bool, bool, bool, str | None, bool]:
+        """One control step with the torques in N m, without an observation, reward or info:
+        ``(measurement, new_contact, terminated, truncated, failure, reached_goal)``.
+
+        The physics and the episode's bookkeeping of :meth:`step` (which calls it): the next
+        waypoint, the path left (``path_left_m``), the stuck and goal rules. ``sim.runner.simulate``
+        drives the PD follower through it directly, where a learning policy needs ``step``.
+        """
+        cfg = self.config
+        measurement = self._stepper.step(torque_left_nm, torque_right_nm)  # saturates them
+        state = measurement.state
+        self._index = index = advance_waypoint(
+            self._index, state.x_m, state.y_m, self._waypoint_rows, cfg.acceptance_radius_m
+        )
+        self._path_left = path_left = self._left(measurement)
+        self._path_xy.append((state.x_m, state.y_m))
+        self.last_measurement = measurement
+
+        in_contact = measurement.in_contact
+        new_contact = in_contact and not self._was_in_contact
+        self._was_in_contact = in_contact
+        at_end = (
+            index == self._last_index
+            and self._distance_to_target(measurement) <= cfg.goal_tolerance_m
+            and abs(state.v_mps) <= cfg.stop_speed_mps
+        )
+        if self._best_path_left - path_left >= cfg.stuck_progress_m:
+            self._best_path_left, self._best_time_s = path_left, measurement.time_s
+
+        terminated = truncated = False
+        failure = None
+        if in_contact and cfg.collision_policy == "stop":
+            terminated, failure = True, "collision"
+        elif at_end:
+            terminated = True
+            failure = None if self.plan_reaches_goal else "plan_incomplete"
+        elif measurement.time_s - self._best_time_s >= cfg.stuck_time_s:
+            truncated, failure = True, "stuck"
+        elif measurement.time_s >= self.time_limit_s - 1e-9:
+            truncated, failure = True, "timeout"
+        return measurement, new_contact, terminated, truncated, failure, at_end and failure is None
+
+    @property
+    def target(self) -> tuple[float, float, bool]:
+        """The waypoint to head for (x, y in metres, frame ``grid``) and whether it is the last:
+        the observation's ``target_x_m``, ``target_y_m`` and ``target_is_goal``."""
+        x_m, y_m = self._waypoint_rows[self._index]
+        return x_m, y_m, self._index == self._last_index
+
+    @property
+    def path_left_m(self) -> float:
+        """The observation's ``path_left_m``: straight to the target, then along the plan."""
+        return self._path_left
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -369,12 +400,12 @@ class DiffDriveEnv(gymnasium.Env):
 
     # -- helpers --------------------------------------------------------------------------
     def _distance_to_target(self, measurement: Measurement) -> float:
-        tx, ty = self.waypoints_m[self._index]
+        tx, ty = self._waypoint_rows[self._index]
         return math.hypot(tx - measurement.state.x_m, ty - measurement.state.y_m)
 
     def _left(self, measurement: Measurement) -> float:
         return path_left_m(
-            self._index, measurement.state.x_m, measurement.state.y_m, self.waypoints_m, self._suffix_m
+            self._index, measurement.state.x_m, measurement.state.y_m, self._waypoint_rows, self._suffix_rows
         )
 
     def _observation(self, measurement: Measurement) -> np.ndarray:

@@ -5,14 +5,12 @@ driven by wheel torques and read back. Every call names its client.
 from __future__ import annotations
 
 import math
-import tempfile
-from dataclasses import dataclass
 from importlib import resources
-from pathlib import Path
+from typing import NamedTuple
 
 from iqlsim.sim.bullet import pybullet
 from iqlsim.sim.config import SimConfig
-from iqlsim.sim.scene import ALL_GROUPS, FLOOR_GROUP, ROBOT_GROUP, WHEEL_GROUP
+from iqlsim.sim.scene import ALL_GROUPS, FLOOR_GROUP, ROBOT_GROUP, WHEEL_GROUP, urdf_file
 
 LEFT, RIGHT = 0, 1
 
@@ -71,9 +69,9 @@ def urdf_text(config: SimConfig) -> str:
     return template.format(chassis_geometry=geometry, **numbers)
 
 
-@dataclass(frozen=True)
-class RobotState:
-    """What the robot's sensors would report, measured from the physics (world frame, SI)."""
+class RobotState(NamedTuple):
+    """What the robot's sensors would report, measured from the physics (world frame, SI); a
+    named tuple, not a frozen dataclass: one is made at every control step, in a fifth of the time."""
 
     x_m: float
     y_m: float
@@ -90,13 +88,11 @@ class Robot:
     def __init__(self, client, config: SimConfig, x_m: float, y_m: float, yaw_rad: float):
         self.client = client
         self.config = config
-        with tempfile.TemporaryDirectory(prefix="iqlsim-urdf-") as folder:
-            path = Path(folder) / "diffdrive.urdf"
-            path.write_text(urdf_text(config), encoding="utf-8")
+        with urdf_file(urdf_text(config), "iqlsim-diffdrive-") as path:
             # Without URDF_USE_INERTIA_FROM_FILE pybullet recomputes inertias from the collision
             # shapes and ignores the URDF's (a wheel then gets the inertia of a speck).
             self.body = client.loadURDF(
-                str(path),
+                path,
                 basePosition=[x_m, y_m, config.wheel_radius_m],
                 baseOrientation=client.getQuaternionFromEuler([0.0, 0.0, yaw_rad]),
                 flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
@@ -135,18 +131,22 @@ class Robot:
             targetVelocities=[0.0, 0.0],
             forces=[0.0, 0.0],
         )
-        # Called at every physics or control step: BulletClient builds a new partial at every
-        # attribute look-up, so bind them once.
-        self._set_motors = client.setJointMotorControlArray
-        self._get_pose = client.getBasePositionAndOrientation
-        self._get_velocity = client.getBaseVelocity
-        self._get_joint_states = client.getJointStates
-        self._multiply_transforms = client.multiplyTransforms
-        self._euler = client.getEulerFromQuaternion
+        # Called at every physics or control step: pybullet's own functions with the client's id,
+        # positional where they take it (BulletClient builds a partial at every attribute look-up
+        # and merges keywords at every call). multiplyTransforms and getEulerFromQuaternion are
+        # pure arithmetic and need no client.
+        self.client_id = client._client
+        self._com_to_origin_position, self._com_to_origin_orientation = self._com_to_origin
 
     def apply_torques(self, left_nm: float, right_nm: float) -> None:
         """Torque for the next physics step only: pybullet clears TORQUE_CONTROL after each step."""
-        self._set_motors(self.body, self.wheel_joints, pybullet.TORQUE_CONTROL, forces=[left_nm, right_nm])
+        pybullet.setJointMotorControlArray(
+            self.body,
+            self.wheel_joints,
+            pybullet.TORQUE_CONTROL,
+            forces=[left_nm, right_nm],
+            physicsClientId=self.client_id,
+        )
 
     def place(self, x_m: float, y_m: float, yaw_rad: float) -> None:
         """Put the robot at a pose, at rest (for rendering a recorded trace, not for physics)."""
@@ -157,22 +157,25 @@ class Robot:
         self.client.resetBasePositionAndOrientation(self.body, com, orientation)
 
     def state(self) -> RobotState:
-        com, orientation = self._get_pose(self.body)
-        position, _ = self._multiply_transforms(com, orientation, *self._com_to_origin)
-        (vx, vy, _), (wx, wy, wz) = self._get_velocity(self.body)
-        yaw = self._euler(orientation)[2]
+        body, client_id = self.body, self.client_id
+        com, orientation = pybullet.getBasePositionAndOrientation(body, client_id)
+        position, _ = pybullet.multiplyTransforms(
+            com, orientation, self._com_to_origin_position, self._com_to_origin_orientation
+        )
+        (vx, vy, _), (wx, wy, wz) = pybullet.getBaseVelocity(body, client_id)
+        yaw = pybullet.getEulerFromQuaternion(orientation)[2]
         # The axle midpoint's velocity: the centre of mass's plus omega x arm (written out: at
         # every control step np.cross costs more than the rest of the read-back).
         ax, ay, az = position[0] - com[0], position[1] - com[1], position[2] - com[2]
         vx += wy * az - wz * ay
         vy += wz * ax - wx * az
-        left, right = self._get_joint_states(self.body, self.wheel_joints)
+        left, right = pybullet.getJointStates(body, self.wheel_joints, client_id)
         return RobotState(
-            x_m=position[0],
-            y_m=position[1],
-            yaw_rad=yaw,
-            v_mps=vx * math.cos(yaw) + vy * math.sin(yaw),
-            omega_radps=wz,
-            wheel_left_radps=left[1],
-            wheel_right_radps=right[1],
+            position[0],
+            position[1],
+            yaw,
+            vx * math.cos(yaw) + vy * math.sin(yaw),
+            wz,
+            left[1],
+            right[1],
         )

@@ -1,7 +1,10 @@
 """simulate(): the PD follower drives the plan on DiffDriveEnv; the trace becomes a SimResult.
 
-The simulator is nothing but the env run with :class:`PDPolicy` until it terminates or is
-truncated, so the env and the physics check share one stepping code path. Two guards keep a
+The simulator is the env driven by the PD follower until it terminates or is truncated, as
+:class:`sim.diffdrive_env.PDPolicy` drives ``DiffDriveEnv.step``: through the env's own physics
+and bookkeeping (``DiffDriveEnv.advance``, which ``step`` calls), leaving out only what a
+learning policy reads (the clipped observation, the reward, the info dict), so the env and the
+physics check share one stepping code path and the same trace bit for bit. Two guards keep a
 run finite whatever it is given: a path may not be longer than a plan on its world can be
 (:func:`check_path_length`: each state visited once, a cell's diagonal a move; a grid plan is
 also checked by its count of waypoints, :func:`check_waypoint_count`, where it is read), and a
@@ -12,6 +15,7 @@ timeout.
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -19,11 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from iqlsim.sim.config import SimConfig
-from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
+from iqlsim.sim.controller import PDFollower
+from iqlsim.sim.diffdrive_env import DiffDriveEnv
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.metrics import trace_metrics
 from iqlsim.sim.path_file import MAX_POSES
 from iqlsim.sim.result import SimResult
+from iqlsim.sim.stepper import Measurement
 from iqlsim.sim.trace import Trace
 from iqlsim.worlds import World
 
@@ -43,25 +49,20 @@ class SimRun:
     waypoints_m: np.ndarray
 
 
-_STATE = [
-    OBS[name]
-    for name in ("x_m", "y_m", "yaw_rad", "v_mps", "omega_radps", "wheel_left_radps", "wheel_right_radps")
-]
-# The state fields lie side by side in the observation: a slice of it, read at every control step
-# (an index list would copy them through numpy's fancy indexing).
-_STATE_SLICE = slice(_STATE[0], _STATE[-1] + 1)
-if list(range(_STATE_SLICE.start, _STATE_SLICE.stop)) != _STATE:  # pragma: no cover (a reordered OBS)
-    _STATE_SLICE = _STATE
+#: PDPolicy's float32 action, packed and unpacked: the same rounding as numpy's astype(np.float32)
+#: (a C cast to float), for the two torques of a control step, without an array.
+_FLOAT32_PAIR = struct.Struct("=ff")
 
 
-def _row(observation: np.ndarray, info: dict) -> tuple[float, ...]:
-    """A trace row (sim.trace.TRACE_COLUMNS, in order) from a step's unclipped observation and info."""
+def _row(measurement: Measurement) -> tuple[float, ...]:
+    """A trace row (sim.trace.TRACE_COLUMNS, in order) from a control step's measurement."""
+    state = measurement.state
     return (
-        info["time_s"],
-        *observation[_STATE_SLICE].tolist(),
-        info["torque_left_nm"],
-        info["torque_right_nm"],
-        info["clearance_m"],
+        measurement.time_s,
+        *state,
+        measurement.torque_left_nm,
+        measurement.torque_right_nm,
+        measurement.clearance_m,
     )
 
 
@@ -126,20 +127,47 @@ def simulate(
     config.validate().check_world(world)
     check_path_length(world, points, "the plan")
     env = DiffDriveEnv(world, points, config)
-    policy = PDPolicy(config)
+    follower = PDFollower(config)
+    limit = config.motor_torque_limit_nm
     try:
         # The follower, the trace and the metrics read the measurement as it was: the env clips
-        # its observation to its space for a learning policy, which would saturate them.
-        _, info = env.reset()
+        # its observation to its space for a learning policy, which would saturate them. The
+        # loop is DiffDriveEnv.step driven by PDPolicy without what only a learning policy reads
+        # (the clipped observation, the reward, the info dict): the env's own physics and
+        # bookkeeping (DiffDriveEnv.advance), the follower on the same numbers PDPolicy reads
+        # from the unclipped observation, and the action's float32 rounding, so that the trace
+        # is the env's bit for bit (tests/test_sim_speedups.py drives both).
+        env.reset()
+        measurement = env.last_measurement
         max_steps = int(np.ceil(env.time_limit_s / config.control_dt_s)) + 1
         recorder = Trace.recorder(max_steps + 1)
-        recorder.append(_row(env.unclipped_observation, info), info["in_contact"])
+        recorder.append(_row(measurement), measurement.in_contact)
         deadline = time.monotonic() + config.wall_clock_limit_s
+        command, advance, append, rounded = follower.command, env.advance, recorder.append, _FLOAT32_PAIR
+        failure, reached_goal = None, False
         for step in range(1, max_steps + 1):
-            _, _, terminated, truncated, info = env.step(policy(env.unclipped_observation))
-            recorder.append(_row(env.unclipped_observation, info), info["in_contact"])
+            state = measurement.state
+            target_x_m, target_y_m, target_is_goal = env.target
+            torques = command(
+                state.x_m,
+                state.y_m,
+                state.yaw_rad,
+                state.wheel_left_radps,
+                state.wheel_right_radps,
+                target_x_m,
+                target_y_m,
+                env.path_left_m,
+                target_is_goal,
+            )
+            # PDPolicy's action: the torques over the limit as float32, times the limit again.
+            left, right = rounded.unpack(
+                rounded.pack(torques.torque_left_nm / limit, torques.torque_right_nm / limit)
+            )
+            measurement, _, terminated, truncated, failure, reached_goal = advance(
+                left * limit, right * limit
+            )
+            append(_row(measurement), measurement.in_contact)
             if terminated or truncated:
-                failure = info["failure"]
                 break
             if step % CLOCK_EVERY_STEPS == 0:
                 if time.monotonic() > deadline:
@@ -147,13 +175,11 @@ def simulate(
                     break
                 if on_time is not None:
                     on_time(step * config.control_dt_s)
-        else:
-            failure = info["failure"]
     finally:
         env.close()
     trace = recorder.trace()
     result = SimResult(
-        reached_goal=bool(info["reached_goal"]) and failure is None,
+        reached_goal=reached_goal and failure is None,
         failure=failure,
         metrics=trace_metrics(trace, points, config.near_obstacle_margin_m, config.motor_torque_limit_nm),
     )

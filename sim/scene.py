@@ -15,14 +15,15 @@ measures the chassis against a free-standing box shape of each nearby rectangle,
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
 import sys
 import tempfile
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -276,14 +277,26 @@ def compound_urdf(name: str, footprints_m, height_m: float, rgba) -> str:
     return "\n".join(parts)
 
 
-def _static_compound(
-    client: BulletClient, folder: Path, name: str, footprints_m, rgba, config: SimConfig
-) -> int:
-    path = folder / f"{name}.urdf"
-    path.write_text(compound_urdf(name, footprints_m, config.obstacle_height_m, rgba), encoding="utf-8")
+@contextlib.contextmanager
+def urdf_file(text: str, prefix: str) -> Iterator[str]:
+    """``text`` written to a URDF file of its own in the temporary directory, removed after use
+    (a file rather than a folder of its own: removing a folder cost about a millisecond, at
+    every run)."""
+    handle, path = tempfile.mkstemp(prefix=prefix, suffix=".urdf")
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as file:
+            file.write(text)
+        yield path
+    finally:
+        os.unlink(path)
+
+
+def _static_compound(client: BulletClient, name: str, footprints_m, rgba, config: SimConfig) -> int:
+    text = compound_urdf(name, footprints_m, config.obstacle_height_m, rgba)
     # Maximal coordinates make it a static rigid body, which costs the step less than a
     # fixed-base multibody (measured: 100x against 59x real time with 64 tiles of 32 cells).
-    body = client.loadURDF(str(path), useFixedBase=True, useMaximalCoordinates=True)
+    with urdf_file(text, f"iqlsim-{name}-") as path:
+        body = client.loadURDF(path, useFixedBase=True, useMaximalCoordinates=True)
     client.changeDynamics(body, -1, lateralFriction=config.obstacle_friction)
     client.setCollisionFilterGroupMask(body, -1, OBSTACLE_GROUP, OBSTACLE_MASK)
     return body
@@ -335,13 +348,10 @@ def build_scene(client: BulletClient, world: World, config: SimConfig) -> Scene:
         (0.0, height_m, width_m, height_m + c),
     ]
     bodies = []
-    with tempfile.TemporaryDirectory(prefix="iqlsim-scene-") as folder:
-        for number, members in enumerate(tiles(rectangles)):
-            tile = [footprints[i] for i in members]
-            bodies.append(
-                _static_compound(client, Path(folder), f"tile{number}", tile, OBSTACLE_RGBA, config)
-            )
-        bodies.append(_static_compound(client, Path(folder), "border", walls, WALL_RGBA, config))
+    for number, members in enumerate(tiles(rectangles)):
+        tile = [footprints[i] for i in members]
+        bodies.append(_static_compound(client, f"tile{number}", tile, OBSTACLE_RGBA, config))
+    bodies.append(_static_compound(client, "border", walls, WALL_RGBA, config))
 
     all_footprints = np.array(footprints + walls, dtype=float).reshape(-1, 4)
     half_height = config.obstacle_height_m / 2
@@ -389,3 +399,40 @@ def connect() -> BulletClient:
         os.dup2(saved, 1)
         os.close(saved)
     return client
+
+
+#: Idle clients kept for :func:`lease_client` (per process): connecting costs about 20 ms of CPU and
+#: disconnecting 3.5 ms, a fifth of a short run's physics, while an empty client costs nothing to keep.
+IDLE_CLIENTS = 4
+_idle: list[BulletClient] = []
+_idle_pid = os.getpid()
+_idle_lock = threading.Lock()
+
+
+def lease_client() -> BulletClient:
+    """A headless physics client holding an empty world: one :func:`release_client` handed back,
+    reset, else a new one (:func:`connect`). A scene is built on it with :func:`build_scene`,
+    which resets the simulation and sets every physics parameter the run uses, so a run on a
+    leased client is the run on a fresh one, bit for bit (``tests/test_sim_speedups.py``)."""
+    global _idle_pid
+    with _idle_lock:
+        if _idle_pid != os.getpid():  # a forked child: its parent's clients stay the parent's
+            _idle.clear()
+            _idle_pid = os.getpid()
+        if _idle:
+            return _idle.pop()
+    return connect()
+
+
+def release_client(client: BulletClient) -> None:
+    """Hand ``client`` back for :func:`lease_client`: its world is reset (the memory of the scene
+    freed) and it is kept if fewer than ``IDLE_CLIENTS`` are idle, else disconnected. A client
+    already disconnected is dropped."""
+    if not client.isConnected():
+        return
+    client.resetSimulation()
+    with _idle_lock:
+        if _idle_pid == os.getpid() and len(_idle) < IDLE_CLIENTS:
+            _idle.append(client)
+            return
+    client.disconnect()

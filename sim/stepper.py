@@ -9,10 +9,11 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from iqlsim.sim.bullet import pybullet
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.kinematics import clip
 from iqlsim.sim.robot import Robot, RobotState
-from iqlsim.sim.scene import Scene, build_scene, connect
+from iqlsim.sim.scene import Scene, build_scene, lease_client, release_client
 from iqlsim.worlds import World
 
 
@@ -37,11 +38,10 @@ class Stepper:
     def __init__(self, world: World, config: SimConfig):
         self.world = world
         self.config = config
-        self.client = connect()
+        self.client = lease_client()
         self.scene: Scene | None = None
         self.robot: Robot | None = None
         self._steps = 0
-        self._step_simulation = self.client.stepSimulation  # bound once: it runs 240 times a second
         # The chassis contains the base point and everything else (wheels, caster) lies within
         # it (SimConfig.validate checks that), so this bounds the robot's reach from it.
         self._reach_m = config.footprint_radius_m + 1e-6
@@ -61,11 +61,20 @@ class Stepper:
         left = clip(torque_left_nm, -limit, limit)
         right = clip(torque_right_nm, -limit, limit)
         touched = False
-        apply_torques, step_simulation = self.robot.apply_torques, self._step_simulation
-        contacts, touching, body = self._chassis_contacts, self.scene.touching_obstacle, self.robot.body
+        # Run 240 times a simulated second: pybullet's own calls with the client's id (as
+        # Robot.apply_torques makes its own), looked up once.
+        set_motors, step_simulation, torque_control = (
+            pybullet.setJointMotorControlArray,
+            pybullet.stepSimulation,
+            pybullet.TORQUE_CONTROL,
+        )
+        client_id, body, joints = self.robot.client_id, self.robot.body, self.robot.wheel_joints
+        contacts, touching = self._chassis_contacts, self.scene.touching_obstacle
+        forces = [left, right]
         for _ in range(self.config.control_decimation):
-            apply_torques(left, right)
-            step_simulation()
+            # Torque for this physics step only: pybullet clears TORQUE_CONTROL after each step.
+            set_motors(body, joints, torque_control, forces=forces, physicsClientId=client_id)
+            step_simulation(client_id)
             # Checked at every physics step, so that a brief touch between two control steps
             # is counted rather than hidden; the chassis has no contact at all nearly always,
             # and only a step that leaves one is looked at more closely.
@@ -88,5 +97,5 @@ class Stepper:
 
     def close(self) -> None:
         if self.client is not None:
-            self.client.disconnect()
-            self.client = None
+            client, self.client = self.client, None
+            release_client(client)

@@ -163,3 +163,89 @@ def test_a_snapshot_without_the_segmentation_mask_is_the_same_picture():
         studio.close()
     np.testing.assert_array_equal(rgb, np.asarray(rgba, dtype=np.uint8)[..., :3])
     np.testing.assert_array_equal(got_depth, np.asarray(depth, dtype=np.float64))
+
+
+def _env_trace(world, waypoints, config):
+    """The trace of PDPolicy driving DiffDriveEnv.step, recorded from the unclipped observation
+    and the info, as sim.runner.simulate recorded it before it drove the env's advance."""
+    from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
+
+    state = slice(OBS["x_m"], OBS["wheel_right_radps"] + 1)
+    env, policy = DiffDriveEnv(world, waypoints, config), PDPolicy(config)
+    try:
+        _, info = env.reset()
+        rows, contacts, terminated, truncated = [], [], False, False
+        while True:
+            rows.append(
+                (
+                    info["time_s"],
+                    *env.unclipped_observation[state].tolist(),
+                    info["torque_left_nm"],
+                    info["torque_right_nm"],
+                    info["clearance_m"],
+                )
+            )
+            contacts.append(info["in_contact"])
+            if terminated or truncated:
+                return np.array(rows), np.array(contacts), info["failure"], info["reached_goal"]
+            _, _, terminated, truncated, info = env.step(policy(env.unclipped_observation))
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(
+    "robot, rows, policy",
+    [
+        ("default", ("........G", "...###...", ".....#...", "S....#..."), "stop"),
+        ("burger", ("......G", "..#....", "..#....", "S.#...."), "continue"),
+        ("jackal", ("....G", ".##..", "S....", "....."), "stop"),
+        ("default", (".....", "S.#.G", "....."), "continue"),
+    ],
+)
+def test_simulate_is_pdpolicy_driving_the_env_step_bit_for_bit(robot, rows, policy):
+    # simulate() drives the follower through DiffDriveEnv.advance without the observation,
+    # reward and info a learning policy reads; the trace and the outcome are the env's.
+    from iqlsim.sim.trace import TRACE_COLUMNS
+
+    config = CONFIG if robot == "default" else resolve_robot(robot).config()
+    config = dataclasses.replace(config, collision_policy=policy, stuck_time_s=3.0)
+    world = grid_world(*rows, name="lean")
+    waypoints = np.array([world.cell_centre_m(*world.start), world.cell_centre_m(*world.goal)])
+    run = simulate(world, waypoints, config)
+    table, contacts, failure, reached = _env_trace(world, waypoints, config)
+    got = np.column_stack([getattr(run.trace, name) for name in TRACE_COLUMNS])
+    assert got.shape == table.shape and got.tobytes() == table.tobytes()
+    assert run.trace.in_contact.tolist() == contacts.tolist()
+    assert (run.result.failure, run.result.reached_goal) == (failure, reached)
+
+
+def test_a_run_on_a_leased_client_is_the_run_on_a_fresh_one():
+    # simulate() leases its pybullet client (sim.scene.lease_client); a client that drove other
+    # worlds and robots before gives the same run, bit for bit, as a new connection.
+    from iqlsim.sim import scene
+
+    world = grid_world("......G", "..#....", "..#....", "S.#....", name="leased")
+    waypoints = np.array([world.cell_centre_m(*world.start), world.cell_centre_m(*world.goal)])
+    config = dataclasses.replace(CONFIG, collision_policy="continue", stuck_time_s=3.0)
+    with scene._idle_lock:
+        scene._idle.clear()  # nothing idle: the run connects afresh
+    fresh = simulate(world, waypoints, config)
+    simulate(random_world(12, 12, 0.2, np.random.default_rng(3)), waypoints, resolve_robot("jackal").config())
+    assert scene._idle  # handed back
+    leased = simulate(world, waypoints, config)
+    for name in ("t", "x", "y", "yaw", "v", "torque_left", "clearance", "in_contact"):
+        assert getattr(leased.trace, name).tobytes() == getattr(fresh.trace, name).tobytes()
+    assert leased.result == fresh.result
+
+
+def test_a_released_client_is_empty_and_a_disconnected_one_is_dropped():
+    from iqlsim.sim.scene import lease_client, release_client
+
+    client = lease_client()
+    client.createMultiBody(baseMass=1.0)
+    release_client(client)
+    again = lease_client()
+    assert again is client and again.getNumBodies() == 0
+    again.disconnect()
+    release_client(again)  # nothing to keep
+    assert lease_client() is not again
