@@ -344,7 +344,11 @@ class DiffDriveEnv(gymnasium.Env):
         self._index = index = advance_waypoint(
             self._index, state.x_m, state.y_m, self._waypoint_rows, cfg.acceptance_radius_m
         )
-        self._path_left = path_left = self._left(measurement)
+        # _left, written out: straight to the target, then along the plan (path_left_m's sum).
+        target_x_m, target_y_m = self._waypoint_rows[index]
+        self._path_left = path_left = (
+            math.hypot(target_x_m - state.x_m, target_y_m - state.y_m) + self._suffix_rows[index]
+        )
         self._path_xy.append((state.x_m, state.y_m))
         self.last_measurement = measurement
 

@@ -24,6 +24,7 @@ import tempfile
 import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -65,14 +66,14 @@ NEAR_SLACK_M = 0.03
 _ROUNDING_M = 1e-9
 
 
-@dataclass(frozen=True)
-class _NearCache:
-    """The footprint index's answer at one point, widened by ``2 * NEAR_SLACK_M``."""
+class _NearCache(NamedTuple):
+    """The footprint index's answer at one point, widened by ``2 * NEAR_SLACK_M``: the candidates
+    as (rectangle, its box shape, where the box's centre stands)."""
 
     x_m: float
     y_m: float
     reach_m: float
-    candidates: list[int]
+    candidates: list[tuple[int, int, list[float]]]
     nearest_m: float
 
 
@@ -219,13 +220,29 @@ class Scene:
             delta = math.hypot(x_m - near.x_m, y_m - near.y_m)
         if not delta <= NEAR_SLACK_M:  # (a NaN too)
             candidates, nearest = self.index.near(x_m, y_m, reach_m + 2 * NEAR_SLACK_M + _ROUNDING_M)
-            near = self._near = _NearCache(x_m, y_m, reach_m, candidates.tolist(), nearest)
+            boxes = [
+                (rectangle, self.box_shapes[rectangle], self._centres[rectangle])
+                for rectangle in candidates.tolist()
+            ]
+            near = self._near = _NearCache(x_m, y_m, reach_m, boxes, nearest)
             delta = 0.0
         cap = near.nearest_m + delta + 0.01 + _ROUNDING_M
+        # _closest_m for each candidate, written out (asked at every control step).
         best = math.inf
-        closest = self._closest_m
-        for rectangle in near.candidates:
-            best = min(best, closest(robot_body, rectangle, cap))
+        closest_points, client_id = self._closest_points, self._client_id
+        for _, shape, centre in near.candidates:
+            for point in closest_points(
+                robot_body,
+                -1,
+                cap,
+                linkIndexA=-1,
+                collisionShapeB=shape,
+                collisionShapePositionB=centre,
+                physicsClientId=client_id,
+            ):
+                distance = point[8]
+                if distance < best:  # (min's rule: the first of equals, a NaN never)
+                    best = distance
         if best <= near.nearest_m - delta - _ROUNDING_M:
             return float(best)
         return None
@@ -322,6 +339,10 @@ def build_scene(client: BulletClient, world: World, config: SimConfig) -> Scene:
         numSubSteps=0,
         deterministicOverlappingPairs=1,
         collisionFilterMode=FILTER_GROUP_A_MASK_B_AND_GROUP_B_MASK_A,
+        # pybullet keeps every file it loaded, by name, for the client's life (through
+        # resetSimulation too) and serves a later file of the same name from memory: a leased
+        # client (lease_client) would hold every run's URDFs and could load a stale one.
+        enableFileCaching=0,
     )
     c = world.cell_size_m
     width_m, height_m = world.width * c, world.height * c

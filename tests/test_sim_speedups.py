@@ -249,3 +249,23 @@ def test_a_released_client_is_empty_and_a_disconnected_one_is_dropped():
     again.disconnect()
     release_client(again)  # nothing to keep
     assert lease_client() is not again
+
+
+def test_a_leased_client_loads_what_a_file_holds_now_not_a_cached_copy(tmp_path):
+    # pybullet caches loaded files by name for the client's life, through resetSimulation;
+    # build_scene turns that off, so a client that lives on between runs holds no old URDFs.
+    from iqlsim.sim.scene import compound_urdf, lease_client, release_client
+
+    world = grid_world("S...G", name="cache")
+    path = tmp_path / "boxes.urdf"
+    client = lease_client()
+    try:
+        counts = []
+        for boxes in (3, 5):
+            build_scene(client, world, CONFIG)
+            path.write_text(compound_urdf("boxes", [(0.0, 0.0, 1.0, 1.0)] * boxes, 0.5, (1, 1, 1, 1)))
+            body = client.loadURDF(str(path), useFixedBase=True, useMaximalCoordinates=True)
+            counts.append(len(client.getVisualShapeData(body)))
+    finally:
+        release_client(client)
+    assert counts == [3, 5]
