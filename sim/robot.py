@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 from iqlsim.sim.bullet import pybullet
 from iqlsim.sim.config import SimConfig
-from iqlsim.sim.scene import ALL_GROUPS, FLOOR_GROUP, ROBOT_GROUP, WHEEL_GROUP, urdf_file
+from iqlsim.sim.scene import ALL_GROUPS, FLOOR_GROUP, ROBOT_GROUP, WHEEL_GROUP, urdf_file, visual_flags
 
 LEFT, RIGHT = 0, 1
 
@@ -83,9 +83,12 @@ class RobotState(NamedTuple):
 
 
 class Robot:
-    """The loaded robot: its body id, wheel joints, and torque control with the motors disabled."""
+    """The loaded robot: its body id, wheel joints, and torque control with the motors disabled
+    (its visual shapes left out when ``visual_shapes`` is False: the physics never reads them)."""
 
-    def __init__(self, client, config: SimConfig, x_m: float, y_m: float, yaw_rad: float):
+    def __init__(
+        self, client, config: SimConfig, x_m: float, y_m: float, yaw_rad: float, visual_shapes: bool = True
+    ):
         self.client = client
         self.config = config
         with urdf_file(urdf_text(config), "iqlsim-diffdrive-") as path:
@@ -95,7 +98,7 @@ class Robot:
                 path,
                 basePosition=[x_m, y_m, config.wheel_radius_m],
                 baseOrientation=client.getQuaternionFromEuler([0.0, 0.0, yaw_rad]),
-                flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE | visual_flags(visual_shapes),
             )
         # pybullet's "base position" is the base's centre of mass, not the URDF link origin (the
         # axle midpoint); keep the offset to convert, since the chassis mass sits behind the axle.

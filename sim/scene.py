@@ -308,12 +308,16 @@ def urdf_file(text: str, prefix: str) -> Iterator[str]:
         os.unlink(path)
 
 
-def _static_compound(client: BulletClient, name: str, footprints_m, rgba, config: SimConfig) -> int:
+def _static_compound(
+    client: BulletClient, name: str, footprints_m, rgba, config: SimConfig, visual_shapes: bool
+) -> int:
     text = compound_urdf(name, footprints_m, config.obstacle_height_m, rgba)
     # Maximal coordinates make it a static rigid body, which costs the step less than a
     # fixed-base multibody (measured: 100x against 59x real time with 64 tiles of 32 cells).
     with urdf_file(text, f"iqlsim-{name}-") as path:
-        body = client.loadURDF(path, useFixedBase=True, useMaximalCoordinates=True)
+        body = client.loadURDF(
+            path, useFixedBase=True, useMaximalCoordinates=True, flags=visual_flags(visual_shapes)
+        )
     client.changeDynamics(body, -1, lateralFriction=config.obstacle_friction)
     client.setCollisionFilterGroupMask(body, -1, OBSTACLE_GROUP, OBSTACLE_MASK)
     return body
@@ -329,8 +333,16 @@ def tiles(rectangles: list[tuple[int, int, int, int]], tile_cells: int = TILE_CE
     return [groups[key] for key in sorted(groups)]
 
 
-def build_scene(client: BulletClient, world: World, config: SimConfig) -> Scene:
-    """Reset ``client``'s simulation and build ``world`` in it with ``config``'s physics settings."""
+def visual_flags(visual_shapes: bool) -> int:
+    """loadURDF's flags for a body with or without its visual shapes: the physics never reads
+    them (only a camera does), and making them costs about half of a URDF's load."""
+    return 0 if visual_shapes else pybullet.URDF_IGNORE_VISUAL_SHAPES
+
+
+def build_scene(client: BulletClient, world: World, config: SimConfig, visual_shapes: bool = True) -> Scene:
+    """Reset ``client``'s simulation and build ``world`` in it with ``config``'s physics settings
+    (without the visual shapes a camera would see, when ``visual_shapes`` is False: the same
+    physics, bit for bit)."""
     client.resetSimulation()
     client.setGravity(0.0, 0.0, -GRAVITY_MPS2)
     client.setPhysicsEngineParameter(
@@ -353,7 +365,9 @@ def build_scene(client: BulletClient, world: World, config: SimConfig) -> Scene:
             pybullet.GEOM_BOX,
             halfExtents=[width_m / 2 + c, height_m / 2 + c, 0.0005],
             rgbaColor=list(FLOOR_RGBA),
-        ),
+        )
+        if visual_shapes
+        else -1,
         basePosition=[width_m / 2, height_m / 2, 0.0],
     )
     client.changeDynamics(floor, -1, lateralFriction=config.floor_friction)
@@ -371,8 +385,8 @@ def build_scene(client: BulletClient, world: World, config: SimConfig) -> Scene:
     bodies = []
     for number, members in enumerate(tiles(rectangles)):
         tile = [footprints[i] for i in members]
-        bodies.append(_static_compound(client, f"tile{number}", tile, OBSTACLE_RGBA, config))
-    bodies.append(_static_compound(client, "border", walls, WALL_RGBA, config))
+        bodies.append(_static_compound(client, f"tile{number}", tile, OBSTACLE_RGBA, config, visual_shapes))
+    bodies.append(_static_compound(client, "border", walls, WALL_RGBA, config, visual_shapes))
 
     all_footprints = np.array(footprints + walls, dtype=float).reshape(-1, 4)
     half_height = config.obstacle_height_m / 2

@@ -11,7 +11,6 @@ from typing import NamedTuple
 
 from iqlsim.sim.bullet import pybullet
 from iqlsim.sim.config import SimConfig
-from iqlsim.sim.kinematics import clip
 from iqlsim.sim.robot import Robot, RobotState
 from iqlsim.sim.scene import Scene, build_scene, lease_client, release_client
 from iqlsim.worlds import World
@@ -48,8 +47,10 @@ class Stepper:
 
     def reset(self, x_m: float, y_m: float, yaw_rad: float) -> Measurement:
         """Rebuild the scene from scratch (so every run starts from the same solver state)."""
-        self.scene = build_scene(self.client, self.world, self.config)
-        self.robot = Robot(self.client, self.config, x_m, y_m, yaw_rad)
+        # No camera looks at this client (pictures are rendered from a scene of their own,
+        # sim.render), so the bodies are loaded without their visual shapes.
+        self.scene = build_scene(self.client, self.world, self.config, visual_shapes=False)
+        self.robot = Robot(self.client, self.config, x_m, y_m, yaw_rad, visual_shapes=False)
         self._chassis_contacts = self.scene.chassis_contacts(self.robot.body)
         self._steps = 0
         return self._measure(0.0, 0.0, in_contact=self.scene.touching_obstacle(self.robot.body))
@@ -58,8 +59,9 @@ class Stepper:
         """Hold the torques (saturated at the motor limit) for one control step of physics."""
         assert self.scene is not None and self.robot is not None, "reset() first"
         limit = self.config.motor_torque_limit_nm
-        left = clip(torque_left_nm, -limit, limit)
-        right = clip(torque_right_nm, -limit, limit)
+        # kinematics.clip, written out (the same operations).
+        left = min(max(float(torque_left_nm), -limit), limit)
+        right = min(max(float(torque_right_nm), -limit), limit)
         touched = False
         # Run 240 times a simulated second: pybullet's own calls with the client's id (as
         # Robot.apply_torques makes its own), looked up once.
@@ -68,8 +70,9 @@ class Stepper:
             pybullet.stepSimulation,
             pybullet.TORQUE_CONTROL,
         )
-        client_id, body, joints = self.robot.client_id, self.robot.body, self.robot.wheel_joints
-        contacts, touching = self._chassis_contacts, self.scene.touching_obstacle
+        robot = self.robot
+        client_id, body, joints = robot.client_id, robot.body, robot.wheel_joints
+        contacts = self._chassis_contacts
         forces = [left, right]
         for _ in range(self.config.control_decimation):
             # Torque for this physics step only: pybullet clears TORQUE_CONTROL after each step.
@@ -79,7 +82,7 @@ class Stepper:
             # is counted rather than hidden; the chassis has no contact at all nearly always,
             # and only a step that leaves one is looked at more closely.
             if not touched and contacts():
-                touched = touching(body)
+                touched = self.scene.touching_obstacle(body)
         self._steps += 1
         return self._measure(left, right, in_contact=touched)
 
@@ -87,12 +90,12 @@ class Stepper:
         state = self.robot.state()
         clearance = self.scene.clearance_m(self.robot.body, state.x_m, state.y_m, self._reach_m)
         return Measurement(
-            time_s=self._steps * self.config.control_dt_s,
-            state=state,
-            torque_left_nm=left,
-            torque_right_nm=right,
-            clearance_m=clearance,
-            in_contact=in_contact or clearance <= 0.0,
+            self._steps * self.config.control_dt_s,
+            state,
+            left,
+            right,
+            clearance,
+            in_contact or clearance <= 0.0,
         )
 
     def close(self) -> None:
