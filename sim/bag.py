@@ -10,10 +10,12 @@ What the bag holds, every topic in standard messages (docs/ros.md has the table 
   obstacle: :func:`worlds.cspace.inflate`, the grid ``simulate`` checks a plan against) at 99,
   nav2's "inscribed" value, and the obstacles at 100, "lethal";
 - ``/plan`` (nav_msgs/Path, transient local): the waypoints driven, each facing the next;
-- ``/odom`` (nav_msgs/Odometry), ``/tf`` (map -> odom -> base_link), ``/joint_states``
+- ``/odom`` (nav_msgs/Odometry), ``/tf`` (map -> odom -> base_footprint), ``/joint_states``
   (sensor_msgs/JointState), ``/clearance`` (std_msgs/Float64) and ``/footprint``
   (geometry_msgs/PolygonStamped), one message per trace row;
-- ``/tf_static`` (transient local): base_link -> base_footprint.
+- ``/tf_static`` (transient local): base_footprint -> base_link, as the TurtleBot3 description's
+  fixed ``base_joint``, so that a ``robot_state_publisher`` beside ``ros2 bag play`` gives
+  base_link no second parent.
 
 Every stamp is the run's simulated time (trace.csv's ``t``: 0 at the start), never the wall
 clock, and the messages are made from trace.csv's own numbers, so the same run gives the same
@@ -145,8 +147,15 @@ def parse_trace_csv(text: str, source: str) -> TraceRows:
     if len(frame_ids) != 1:
         raise SimError(f"{source}: rows in frames {sorted(frame_ids)}, not one ({fix})")
     t = table[:, 0]
-    if t[0] != 0.0 or (len(t) > 1 and not (np.diff(t) > 0).all()):
-        raise SimError(f"{source}: the time column does not start at 0 and increase ({fix})")
+    if t[0] != 0.0:
+        raise SimError(f"{source}:2: the time of the first row is {float(t[0])!r}, not 0 ({fix})")
+    behind = np.flatnonzero(np.diff(t) <= 0)
+    if behind.size:
+        number = int(behind[0]) + 3  # the row after the step, a line below the header
+        raise SimError(
+            f"{source}:{number}: the time {float(t[number - 2])!r} is not after line {number - 1}'s {float(t[number - 3])!r} "
+            f"(the time column increases row by row) ({fix})"
+        )
     return TraceRows({name: table[:, i] for i, name in enumerate(TRACE_COLUMNS)}, frame_ids.pop())
 
 
@@ -211,8 +220,15 @@ def wheel_positions(t_s: np.ndarray, speeds: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(steps)])
 
 
+def base_link_height_m(config: SimConfig) -> float:
+    """base_link's height above base_footprint (the floor): the sim's base origin is the axle's
+    midpoint (sim/robot.py), a wheel radius up. The TurtleBot3 description puts its base_link
+    0.010 m up instead (its ``base_joint``); the trace's x, y are the same point's either way."""
+    return float(config.wheel_radius_m)
+
+
 def footprint_outline(config: SimConfig) -> np.ndarray:
-    """The chassis' outline [N, 2] in base_link (x forward, y left, about the axle's midpoint,
+    """The chassis' outline [N, 2] in base_footprint (x forward, y left, about the axle's midpoint,
     which the chassis is centred on): a box's four corners, or a circle as nav2 draws one."""
     if config.chassis_shape == "box":
         half_x, half_y = config.chassis_length_m / 2, config.chassis_width_m / 2
@@ -300,8 +316,9 @@ def messages(run: BagRun, store) -> Iterator[tuple[str, int, object]]:
         for (x, y), yaw in zip(points, path_yaws(points))
     ]
     yield "/plan", 0, T["nav_msgs/msg/Path"](header=m.header(0, MAP_FRAME), poses=poses)
-    base_height = config.wheel_radius_m  # base_link is the axle's midpoint, a wheel radius up
-    static = [m.transform(0, BASE_FRAME, FOOTPRINT_FRAME, 0.0, 0.0, 0.0, -base_height)]
+    # base_footprint is the pose on the floor (what odometry reports, as TurtleBot3's does);
+    # base_link the sim's base origin above it: the axle's midpoint, a wheel radius up.
+    static = [m.transform(0, FOOTPRINT_FRAME, BASE_FRAME, 0.0, 0.0, 0.0, base_link_height_m(config))]
     yield "/tf_static", 0, T["tf2_msgs/msg/TFMessage"](transforms=static)
     zero_covariance = np.zeros(36)
     outline = footprint_outline(config)
@@ -313,17 +330,15 @@ def messages(run: BagRun, store) -> Iterator[tuple[str, int, object]]:
         x, y, yaw = float(trace["x"][k]), float(trace["y"][k]), float(trace["yaw"][k])
         # The physics' pose is exact (no drift to correct), so odom coincides with map.
         to_odom = m.transform(ns, MAP_FRAME, ODOM_FRAME, 0.0, 0.0, 0.0)
-        to_base = m.transform(ns, ODOM_FRAME, BASE_FRAME, x, y, yaw, base_height)
-        yield "/tf", ns, T["tf2_msgs/msg/TFMessage"](transforms=[to_odom, to_base])
-        pose = T["geometry_msgs/msg/PoseWithCovariance"](
-            pose=m.pose(x, y, yaw, base_height), covariance=zero_covariance
-        )
+        to_footprint = m.transform(ns, ODOM_FRAME, FOOTPRINT_FRAME, x, y, yaw)
+        yield "/tf", ns, T["tf2_msgs/msg/TFMessage"](transforms=[to_odom, to_footprint])
+        pose = T["geometry_msgs/msg/PoseWithCovariance"](pose=m.pose(x, y, yaw), covariance=zero_covariance)
         twist = T["geometry_msgs/msg/Twist"](
             linear=m.vector(x=trace["v"][k]), angular=m.vector(z=trace["omega"][k])
         )
         odometry = T["nav_msgs/msg/Odometry"](
             header=m.header(ns, ODOM_FRAME),
-            child_frame_id=BASE_FRAME,
+            child_frame_id=FOOTPRINT_FRAME,
             pose=pose,
             twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=zero_covariance),
         )

@@ -6,6 +6,7 @@ input is one line and exit code 2 with nothing written."""
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import os
@@ -150,26 +151,38 @@ def test_every_topic_reads_back_as_trace_csv_plan_json_and_the_world_say(tb3_run
     assert _yaw(path.poses[0].pose.orientation) == pytest.approx(first_yaw, abs=1e-12)
     assert math.hypot(got[0, 0] - trace["x"][0], got[0, 1] - trace["y"][0]) < 1e-6  # it starts there
 
-    # /tf: map -> odom (the identity: the physics' pose has no drift) -> base_link at the trace's pose.
+    # /tf: map -> odom (the identity: the physics' pose has no drift) -> base_footprint at the trace's
+    # pose on the floor, as TurtleBot3's odometry sends it; base_footprint -> base_link static, up to
+    # the sim's base_link (the axle's midpoint, a wheel radius above the floor), as the URDF's fixed joint.
     wheel_radius = sim["config"]["wheel_radius_m"]
     for k, message in enumerate(messages["/tf"]):
         to_odom, to_base = message.transforms
         assert (to_odom.header.frame_id, to_odom.child_frame_id) == ("map", "odom")
-        assert (to_base.header.frame_id, to_base.child_frame_id) == ("odom", "base_link")
+        assert (to_base.header.frame_id, to_base.child_frame_id) == ("odom", "base_footprint")
         assert _ns(to_odom.header.stamp) == _ns(to_base.header.stamp) == stamps[k]
         move = to_odom.transform
         assert (move.translation.x, move.translation.y, move.translation.z, move.rotation.w) == (0, 0, 0, 1)
         shift = to_base.transform.translation
-        assert (shift.x, shift.y, shift.z) == (trace["x"][k], trace["y"][k], wheel_radius)
+        assert (shift.x, shift.y, shift.z) == (trace["x"][k], trace["y"][k], 0.0)
     yaws = np.array([_yaw(m.transforms[1].transform.rotation) for m in messages["/tf"]])
     assert np.abs(_wrapped(yaws - trace["yaw"])).max() < 1e-12
     ((static,),) = [m.transforms for m in messages["/tf_static"]]
-    assert (static.header.frame_id, static.child_frame_id) == ("base_link", "base_footprint")
-    assert static.transform.translation.z == -wheel_radius
+    assert (static.header.frame_id, static.child_frame_id) == ("base_footprint", "base_link")
+    up = static.transform
+    assert (up.translation.x, up.translation.y, up.translation.z) == (0.0, 0.0, wheel_radius)
+    assert (up.rotation.x, up.rotation.y, up.rotation.z, up.rotation.w) == (0.0, 0.0, 0.0, 1.0)
+    # One parent a frame: map -> odom -> base_footprint -> base_link, a chain.
+    parents = {
+        t.child_frame_id: t.header.frame_id
+        for m in messages["/tf"] + messages["/tf_static"]
+        for t in m.transforms
+    }
+    assert parents == {"odom": "map", "base_footprint": "odom", "base_link": "base_footprint"}
 
     # /odom: the pose and the body-frame twist, row for row.
     odom = messages["/odom"]
-    assert {(m.header.frame_id, m.child_frame_id) for m in odom} == {("odom", "base_link")}
+    assert {(m.header.frame_id, m.child_frame_id) for m in odom} == {("odom", "base_footprint")}
+    assert {m.pose.pose.position.z for m in odom} == {0.0}
     assert [_ns(m.header.stamp) for m in odom] == stamps.tolist()
     assert [m.pose.pose.position.x for m in odom] == trace["x"].tolist()
     assert [m.pose.pose.position.y for m in odom] == trace["y"].tolist()
@@ -342,6 +355,84 @@ def test_a_native_world_driven_from_a_path_file_bags_in_its_grid_frame_named_map
     assert metadata["custom_data"]["iqlsim.frame"] == "grid" and metadata["version"] == 9
 
 
+def test_a_path_run_at_a_cell_size_of_its_own_bags_later_on_the_map_it_drove(tmp_path, capsys):
+    # A path is metres, the map's cells are not: sim.json records the cell size the path was
+    # driven at, and 'iqlsim bag' makes the bag 'simulate --bag' made, at that size.
+    plan = tmp_path / "p"
+    args = ["plan", "--world", "two_walls", "--algo", "shortest", "--robot", "jackal", "--cell-size", "0.6"]
+    assert main([*args, "--out", str(plan), "--quiet"]) == 0
+    path = tmp_path / "path.csv"
+    assert main(["path", "export", str(plan / "plan.json"), "--format", "csv", "--out", str(path)]) == 0
+    run = tmp_path / "twr"
+    drive = [
+        "simulate",
+        "--world",
+        "two_walls",
+        "--path",
+        str(path),
+        "--cell-size",
+        "0.6",
+        "--robot",
+        "jackal",
+    ]
+    assert main([*drive, "--out", str(run), "--bag", "--quiet"]) == 0
+    sim = json.loads((run / "sim.json").read_text())
+    assert sim["path"]["cell_size_m"] == 0.6
+    made = {name: (run / "bag" / name).read_bytes() for name in ("metadata.yaml", "bag.mcap")}
+    assert main(["bag", str(run), "--out", str(run / "bag")]) == 0
+    assert {name: (run / "bag" / name).read_bytes() for name in made} == made
+    (grid,) = _read(run / "bag")[0]["/map"]
+    assert grid.info.resolution == pytest.approx(0.6) and (grid.info.width, grid.info.height) == (20, 20)
+    capsys.readouterr()
+    # Another --cell-size than the run's: refused, naming the run's.
+    assert main(["bag", str(run), "--out", str(tmp_path / "x.mcap"), "--cell-size", "0.5"]) == 2
+    err = _one_line(capsys)
+    assert "0.6 m cells" in err and "--cell-size 0.5" in err and not (tmp_path / "x.mcap").exists()
+    # A sim.json of before, which records no cell size: the message says which --cell-size to give.
+    old = tmp_path / "old"
+    old.mkdir()
+    for name in ("trace.csv", "path.csv"):
+        (old / name).write_bytes((run / name if name == "trace.csv" else path).read_bytes())
+    del sim["path"]["cell_size_m"]
+    (old / "sim.json").write_text(json.dumps(sim))
+    assert main(["bag", str(old), "--out", str(tmp_path / "y.mcap")]) == 2
+    err = _one_line(capsys)
+    assert (
+        "give --cell-size 0.6" in err and "records no cell size" in err and not (tmp_path / "y.mcap").exists()
+    )
+    assert main(["bag", str(old), "--out", str(tmp_path / "y.mcap"), "--cell-size", "0.6"]) == 0
+    # Its points twice as far out (a run at 1.2 m cells): they leave the world at 0.5 m, and the
+    # message says which --cell-size to give, not only that a point lies off the world.
+    with open(path, newline="") as handle:
+        rows = list(csv.reader(handle))
+    doubled = [rows[0]] + [[repr(2 * float(r[0])), repr(2 * float(r[1])), *r[2:]] for r in rows[1:]]
+    (old / "path.csv").write_text("".join(",".join(r) + "\n" for r in doubled))
+    trace_rows = (run / "trace.csv").read_text().splitlines()
+    first = trace_rows[1].split(",")
+    first[1], first[2] = repr(2 * float(first[1])), repr(2 * float(first[2]))
+    (old / "trace.csv").write_text("\n".join([trace_rows[0], ",".join(first), *trace_rows[2:]]) + "\n")
+    sim["path"]["sha256"] = hashlib.sha256((old / "path.csv").read_bytes()).hexdigest()
+    (old / "sim.json").write_text(json.dumps(sim))
+    assert main(["bag", str(old), "--out", str(tmp_path / "z.mcap")]) == 2
+    err = _one_line(capsys)
+    assert "give --cell-size 1.2" in err and "lies off" not in err and not (tmp_path / "z.mcap").exists()
+    assert (tmp_path / "y.mcap").read_bytes()[:8] == b"\x89MCAP0\r\n"
+
+    # The bag folder 'simulate --bag' writes is whole: an old sqlite3 bag's storage does not stay.
+    assert main(["bag", str(run), "--out", str(run / "bag"), "--format", "sqlite3"]) == 0
+    assert sorted(p.name for p in (run / "bag").iterdir()) == ["bag.db3", "metadata.yaml"]
+    capsys.readouterr()
+    assert main([*drive, "--out", str(run), "--bag", "--quiet"]) == 0
+    assert sorted(p.name for p in (run / "bag").iterdir()) == ["bag.mcap", "metadata.yaml"]
+    assert {name: (run / "bag" / name).read_bytes() for name in made} == made
+    assert "bag" not in capsys.readouterr().err
+    # simulate without --bag leaves an old bag as it was, and says in one line that it is not this run's.
+    assert main([*drive, "--out", str(run), "--quiet", "--time-limit-s", "5", "--allow-failure"]) == 0
+    err = _one_line(capsys)
+    assert f"{run / 'bag'} is an earlier run's bag, not this run's" in err
+    assert {name: (run / "bag" / name).read_bytes() for name in made} == made
+
+
 def _one_line(capsys) -> str:
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
@@ -370,6 +461,29 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tb3_run, tmp_path, cap
     (crowded / "notes.txt").write_text("mine")
     assert main(["bag", str(run), "--out", str(crowded)]) == 2
     assert "not a bag" in _one_line(capsys) and [p.name for p in crowded.iterdir()] == ["notes.txt"]
+    # A metadata.yaml beside other files is no bag either: refused, nothing touched.
+    (crowded / "metadata.yaml").write_bytes((run / "bag" / "metadata.yaml").read_bytes())
+    (crowded / "sub").mkdir()
+    (crowded / "sub" / "d.bin").write_bytes(b"data")
+    held = sorted(str(p.relative_to(crowded)) for p in crowded.rglob("*"))
+    assert main(["bag", str(run), "--out", str(crowded)]) == 2
+    err = _one_line(capsys)
+    assert "not a bag" in err and "notes.txt" in err and "sub" in err
+    assert sorted(str(p.relative_to(crowded)) for p in crowded.rglob("*")) == held
+    # A metadata.yaml that is not a rosbag2 one, beside an .mcap: not a bag.
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "metadata.yaml").write_text("name: my project\n")
+    (other / "x.mcap").write_bytes(b"mine")
+    assert main(["bag", str(run), "--out", str(other)]) == 2
+    assert "not a rosbag2" in _one_line(capsys) and (other / "x.mcap").read_bytes() == b"mine"
+    # An --out that cannot be written: named as given, with the fix, not the temporary.
+    for unwritable in ("/proc/x.mcap", "/proc/x_bag"):
+        assert main(["bag", str(run), "--out", unwritable]) == 2
+        err = _one_line(capsys)
+        assert (
+            f"cannot write {unwritable}: " in err and "choose another --out" in err and ".tmp" not in err
+        ), err
     # A damaged trace: named with its line.
     broken = tmp_path / "broken"
     broken.mkdir()
@@ -380,6 +494,17 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tb3_run, tmp_path, cap
     (broken / "trace.csv").write_text("\n".join(lines) + "\n")
     assert main(["bag", str(broken), "--out", str(out)]) == 2
     assert "trace.csv:6:" in _one_line(capsys) and not out.exists()
+    lines = (run / "trace.csv").read_text().splitlines()
+    lines[7], lines[8] = lines[8], lines[7]  # rows 7 and 8 (file lines 8 and 9) swapped
+    (broken / "trace.csv").write_text("\n".join(lines) + "\n")
+    assert main(["bag", str(broken), "--out", str(out)]) == 2
+    err = _one_line(capsys)
+    assert "trace.csv:9: the time" in err and "not after line 8's" in err and not out.exists()
+    lines = (run / "trace.csv").read_text().splitlines()
+    lines[1] = "0.5" + lines[1][lines[1].index(",") :]
+    (broken / "trace.csv").write_text("\n".join(lines) + "\n")
+    assert main(["bag", str(broken), "--out", str(out)]) == 2
+    assert "trace.csv:2: the time" in _one_line(capsys) and not out.exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left behind
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -186,6 +187,67 @@ def _sized_world(world: World, cell_size, config: SimConfig) -> World:
     return scaled(world, cell_size, config)
 
 
+def _number(value) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+
+def _driven_world(world: World, asked, driven: float | None, config: SimConfig, record: Path) -> World:
+    """The world at the cell size the run drove on: the one its plan or sim.json records
+    (``driven``), which a ``--cell-size`` given must agree with; or ``--cell-size``, or the
+    world's own, for a run that records none."""
+    from iqlsim.sim.errors import SimError
+
+    if driven is None:
+        return _sized_world(world, asked, config)
+    if asked is None:
+        return _sized_world(world, None if driven == world.cell_size_m else driven, config)
+    sized = _sized_world(world, asked, config)
+    if sized.cell_size_m != driven:
+        raise SimError(
+            f"{record}: the run drove on {world.name}'s cells at {driven:g} m cells, not the {sized.cell_size_m:g} m "
+            f"--cell-size {asked} gives: leave --cell-size out (the run's own is used)"
+        )
+    return sized
+
+
+def _start_cell_size_m(world: World, trace) -> float | None:
+    """The cell size at which the run's start (the path's first point) is the centre of the
+    world's start cell, as it is for a path exported from a plan; None if there is none."""
+    import numpy as np
+
+    from iqlsim.worlds.frames import world_frame
+
+    start = world_frame(world).points_in(np.asarray([[trace["x"][0], trace["y"][0]]]))[0]
+    sizes = start / (np.asarray(world.start, dtype=float) + 0.5)
+    same = np.isclose(sizes[0], sizes[1], rtol=1e-6, atol=0) and sizes[0] > 0
+    return float(round(sizes[0], 9)) if same else None
+
+
+def _check_unrecorded_cell_size(run_dir: Path, world: World, trace, off_world: bool) -> None:
+    """A path run whose sim.json records no cell size (one made before sim.json did): refused
+    when its start says it drove at another cell size than the world's own (``--cell-size``),
+    or its path leaves the world at the world's own, naming the --cell-size to give."""
+    from iqlsim.sim.errors import SimError
+
+    size = _start_cell_size_m(world, trace)
+    if size is not None and math.isclose(size, world.cell_size_m, rel_tol=1e-6):
+        size = None
+    if size is None and not off_world:
+        return
+    side = f"{world.width * world.cell_size_m:g} x {world.height * world.cell_size_m:g} m"
+    where = f"{run_dir / 'sim.json'} records no cell size (a run made before sim.json did)"
+    if size is None:
+        raise SimError(
+            f"{where}, and its path leaves world '{world.name}' at its own {world.cell_size_m:g} m cells "
+            f"({side}): give the --cell-size it was simulated with"
+        )
+    raise SimError(
+        f"{where}, and it started at the centre of start cell {list(world.start)} at {size:g} m cells, not at "
+        f"the {world.cell_size_m:g} m cells of world '{world.name}': it was driven with --cell-size {size:g}, "
+        f"so give --cell-size {size:g}"
+    )
+
+
 def read_run(run_dir: Path, args: argparse.Namespace) -> BagRun:
     """Everything :func:`sim.bag.write_bag` needs, read from ``run_dir`` and checked."""
     from iqlsim.sim.bag import parse_trace_csv
@@ -201,22 +263,28 @@ def read_run(run_dir: Path, args: argparse.Namespace) -> BagRun:
         raise SimError(str(exc)) from None
     trace = parse_trace_csv(trace_text, str(run_dir / "trace.csv"))
     world = _world(document, args, run_dir)
-    cell_size = args.cell_size
     if "plan" in document:
         from iqlsim.sim.plan_file import read_plan
 
         plan_file = _recorded_file(run_dir, document["plan"], "plan.json", "plan")
-        if cell_size is None:
-            made = _read_json(plan_file, "plan").get("cell_size_m")
-            if isinstance(made, (int, float)) and not isinstance(made, bool) and made != world.cell_size_m:
-                cell_size = float(made)
-        world = _sized_world(world, cell_size, config)
+        driven = _number(_read_json(plan_file, "plan").get("cell_size_m"))
+        world = _driven_world(world, args.cell_size, driven, config, plan_file)
         waypoints = read_plan(plan_file, world).waypoints_m
     else:
         from iqlsim.sim.path_file import read_path
 
-        world = _sized_world(world, cell_size, config)
-        waypoints = read_path(_recorded_file(run_dir, document["path"], None, "path"), world).waypoints_m
+        driven = _number(document["path"].get("cell_size_m"))
+        path_file = _recorded_file(run_dir, document["path"], None, "path")
+        world = _driven_world(world, args.cell_size, driven, config, run_dir / "sim.json")
+        unrecorded = driven is None and args.cell_size is None  # a sim.json of before it recorded one
+        if unrecorded:
+            _check_unrecorded_cell_size(run_dir, world, trace, off_world=False)
+        try:
+            waypoints = read_path(path_file, world).waypoints_m
+        except SimError:
+            if unrecorded:
+                _check_unrecorded_cell_size(run_dir, world, trace, off_world=True)
+            raise
     frame = world_frame(world)
     if frame.to_dict() != document["frame"] or trace.frame_id != frame.frame_id:
         raise SimError(
@@ -275,25 +343,67 @@ def check_bag_out(out: Path, storage: str) -> None:
         check_outputs(out.parent, [out.name])
         raise UsageError(f"--out {out} is a file: give a folder for the bag (or FILE.mcap for one MCAP file)")
     if out.is_dir():
-        held = sorted(p.name for p in out.iterdir())
-        if held and "metadata.yaml" not in held:
-            raise UsageError(
-                f"--out {out} is a folder holding other files ({', '.join(held[:3])}...), not a bag: "
-                "choose another --out"
-            )
+        check_only_a_bag(out, f"--out {out}")
+
+
+BAG_STORAGE_SUFFIXES = (".mcap", ".db3")
+"""The storage files a rosbag2 folder holds beside its metadata.yaml."""
+
+
+def check_only_a_bag(folder: Path, what: str) -> None:
+    """Refuse a folder that holds anything but a bag's files (a rosbag2 ``metadata.yaml``, its
+    ``.mcap`` or ``.db3`` storage), since writing a bag there replaces the folder whole."""
+    held = sorted(folder.iterdir())
+    others = [
+        p.name
+        for p in held
+        if not (p.is_file() and (p.name == "metadata.yaml" or p.suffix in BAG_STORAGE_SUFFIXES))
+    ]
+    if others:
+        shown = ", ".join(others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
+        raise UsageError(
+            f"{what} is a folder holding other files ({shown}), not a bag: a bag replaces its folder whole, "
+            "so choose another --out (or move them)"
+        )
+    if held and not _is_rosbag2_metadata(folder / "metadata.yaml"):
+        why = (
+            "is not a rosbag2 bag's metadata (no rosbag2_bagfile_information)"
+            if (folder / "metadata.yaml").exists()
+            else "is missing"
+        )
+        raise UsageError(
+            f"{what}: {folder / 'metadata.yaml'} {why}, so the folder is not a bag to replace: choose another --out"
+        )
+
+
+def _is_rosbag2_metadata(path: Path) -> bool:
+    """Whether ``path`` is a rosbag2 ``metadata.yaml`` (a YAML mapping of ``rosbag2_bagfile_information``)."""
+    import yaml
+
+    try:
+        if path.stat().st_size > MAX_SIM_JSON_BYTES:
+            return False
+        document = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return False
+    return isinstance(document, dict) and isinstance(document.get("rosbag2_bagfile_information"), dict)
 
 
 def write_bag_out(run: BagRun, out: Path, storage: str, distro: str = "jazzy") -> dict[str, int]:
     """Write the bag to ``out`` whole or not at all (a temporary sibling, then a rename); an old
     bag there is replaced."""
+    from iqlsim.io import _write_failed  # the one wording of an output that cannot be written
     from iqlsim.sim.bag import write_bag
 
     check_bag_out(out, storage)
     parent = out.parent if str(out.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    # The bag's own name inside the temporary folder is the final one (rosbag2 records the
-    # storage file's name in the metadata), so renaming changes no byte.
-    temporary = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        # The bag's own name inside the temporary folder is the final one (rosbag2 records the
+        # storage file's name in the metadata), so renaming changes no byte.
+        temporary = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
+    except OSError as exc:  # named as the user gave it, not as the temporary it would have been
+        raise _write_failed(out, exc) from None
     try:
         made = temporary / (out.stem if is_single_file(out) else out.name)
         counts = write_bag(made, run, storage, distro)
@@ -311,6 +421,8 @@ def write_bag_out(run: BagRun, out: Path, storage: str, distro: str = "jazzy") -
                     os.rename(old, out)
                 raise
         return counts
+    except OSError as exc:  # a full disk, say: named as the user gave it, not as the temporary
+        raise _write_failed(out, exc) from None
     finally:
         shutil.rmtree(temporary, ignore_errors=True)
 
@@ -360,3 +472,26 @@ def check_run_bag(out_dir: Path) -> None:
         check_outputs(out_dir, [RUN_BAG])
         raise UsageError(f"{folder} is a file, where --bag writes a folder: move it, or choose another --out")
     check_outputs(folder, ("metadata.yaml", f"{RUN_BAG}.mcap"))
+    if folder.is_dir():
+        check_only_a_bag(folder, str(folder))
+
+
+def settle_run_bag(out_dir: Path, bagged: bool, command: str) -> None:
+    """After ``simulate`` wrote its outputs: with ``--bag``, remove from ``OUT/bag`` any other
+    storage file an earlier bag left there (a ``bag.db3``), so that the folder is this run's bag
+    alone; without it, say in one line that an ``OUT/bag`` there is an earlier run's, left as it
+    was (it is the user's to keep or delete, as an old video.mp4 is)."""
+    import sys
+
+    folder = Path(out_dir) / RUN_BAG
+    if bagged:
+        for stale in folder.iterdir():
+            if stale.suffix in BAG_STORAGE_SUFFIXES and stale.name != f"{RUN_BAG}.mcap" and stale.is_file():
+                stale.unlink()
+        return
+    if (folder / "metadata.yaml").is_file():
+        print(
+            f"{command}: {folder} is an earlier run's bag, not this run's (left as it was): "
+            f"'iqlsim bag {out_dir} --out {folder}' makes this run's, or delete it",
+            file=sys.stderr,
+        )

@@ -65,7 +65,9 @@ def register(subparsers) -> None:
         help="write a plan's waypoints as poses (position, orientation, frame_id)",
         description="Write PLAN.json's waypoints as poses facing along the path, in the plan's frame: "
         "nav_path (a nav_msgs/Path as one YAML document: yaml.safe_load and "
-        "'ros2 topic pub /plan nav_msgs/msg/Path \"$(cat FILE)\"' read it as it is), echo (the same "
+        "'ros2 topic pub /plan nav_msgs/msg/Path \"$(cat FILE)\"' read it as it is, the latter up to about 550 "
+        "poses: Linux passes one argument of under 131072 bytes, at about 235 a pose; publish a longer one from "
+        "a node or a bag ('iqlsim bag'), or drive it here as --format csv), echo (the same "
         "message exactly as 'ros2 topic echo --full-length' prints it, ending in '---') or csv "
         "(x,y,yaw,frame_id). 'iqlsim simulate --path FILE' drives any of them, or any CSV of x,y in metres.",
     )

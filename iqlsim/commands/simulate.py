@@ -179,6 +179,8 @@ def simulate_to_dir(
         "config": config.to_dict(),
         "frame": frame.to_dict(),
     }
+    if isinstance(plan, DrivenPath):  # a path is metres: the cells it drove on (--cell-size) are not in it
+        document["path"]["cell_size_m"] = world.cell_size_m
     # Everything is made in memory first: a failure while rendering writes nothing.
     caption = snapshot_caption(world, plan, config, document)
     images = snapshots(world, config, plan.waypoints_m, run.trace, caption)
@@ -205,6 +207,10 @@ def simulate_to_dir(
         encoded.update(figure_files(name, encode_figure(figure)))
     # One set: a late failure (a full disk) never leaves a new sim.json beside an old trace.csv.
     write_files_atomic(out_dir, encoded)
+    if bag or (out_dir / "bag").is_dir():
+        from iqlsim.commands.bag import settle_run_bag
+
+        settle_run_bag(out_dir, bag, command)  # no old storage left in bag/, or a word on an old bag
     return document
 
 
