@@ -15,8 +15,9 @@ from iqlsim.worlds.frames import GRID, MAP, Frame, world_frame
 
 MAPS = Path(__file__).parent / "fixtures" / "maps" / "ros"
 START, GOAL = (-1.875, -0.375), (1.6, 1.4)  # metres in tb3_sandbox's map frame (origin -10, -10)
-# world import's default crop (the known area plus 0.5 m) starts the grid at pixel [131, 137].
-GRID_CORNER = (-10 + 131 * 0.05, -10 + 137 * 0.05)
+# world import's default crop (the known area plus 0.5 m, from pixel [131, 137]) grown to the
+# uncropped map's 0.1 m cell lines starts the grid at pixel [130, 136].
+GRID_CORNER = (-10 + 130 * 0.05, -10 + 136 * 0.05)
 
 
 def _trace(path):
@@ -37,13 +38,13 @@ def test_a_ros_map_plans_and_drives_in_the_maps_own_coordinates(tmp_path, capsys
         == 0
     )  # fmt: skip
     world = load_world(world_file)
-    assert world_frame(world) == Frame(MAP, -3.45, -3.15, 0.0)
+    assert world_frame(world) == Frame(MAP, -3.5, -3.2, 0.0)
     assert (world_frame(world).x_m, world_frame(world).y_m) == pytest.approx(GRID_CORNER)
     half = world.cell_size_m / 2  # (0.1 m cells: what import --robot burger chose)
     out = tmp_path / "run"
     assert main(["run", "--world", str(world_file), "--algo", "shortest", "--out", str(out), "--quiet"]) == 0
     plan = json.loads((out / "plan.json").read_text())
-    assert plan["frame"]["frame_id"] == MAP and plan["frame"]["grid_origin"] == [-3.45, -3.15, 0.0]
+    assert plan["frame"]["frame_id"] == MAP and plan["frame"]["grid_origin"] == [-3.5, -3.2, 0.0]
     first, last = plan["waypoints_m"][0], plan["waypoints_m"][-1]
     # The first and last waypoints are the centres of the cells holding the given map points.
     assert max(abs(first[0] - START[0]), abs(first[1] - START[1])) <= half + 1e-9

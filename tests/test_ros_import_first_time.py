@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import gymnasium
+import numpy as np
 import pytest
 
 import iqlsim  # noqa: F401  (registers the env ids)
@@ -82,11 +83,34 @@ def test_picked_endpoints_are_named_in_map_metres(tmp_path, capsys):
     assert code == 0, captured.err
     world, _ = load_world_checked(out)
     (picked,) = [line for line in captured.out.splitlines() if ": picked the" in line]
-    assert "picked the start (1, 2.2) m and the goal (-0.9, -2.2) m (48 moves apart)" in picked, picked
+    assert "picked the start (0.95, 2.25) m and the goal (-0.85, -2.25) m (49 moves apart)" in picked, picked
     assert (world.start, world.goal) == (
-        (44, 53),
-        (25, 9),
-    )  # (44.5 * 0.1 - 3.45, 53.5 * 0.1 - 3.15) = (1, 2.2)
+        (44, 54),
+        (26, 9),
+    )  # (44.5 * 0.1 - 3.5, 54.5 * 0.1 - 3.2) = (0.95, 2.25)
+
+
+def test_a_cropped_import_has_the_cells_and_picks_of_the_whole_map(tmp_path, capsys):
+    # The crop used to start at pixel [131, 137]: an odd pixel, so every 0.1 m cell (two
+    # pixels) sat half a cell off the uncropped map's, and the two planned differently.
+    worlds = {}
+    for crop in ("--crop", "--no-crop"):
+        code, out, captured = _import(
+            tmp_path / crop.strip("-"), capsys, "--robot", "burger", "--cell-size", "0.1", crop
+        )
+        assert code == 0, captured.err
+        worlds[crop], _ = load_world_checked(out)
+    cropped, whole = worlds["--crop"], worlds["--no-crop"]
+    x0, y0 = (round(v / 2) for v in cropped.metadata["crop_px"][:2])  # its corner, in whole-map cells
+    assert (x0, y0) == (65, 68)
+    window = whole.obstacles[y0 : y0 + cropped.height, x0 : x0 + cropped.width]
+    assert np.array_equal(window, cropped.obstacles)
+    outside = whole.obstacles.sum() - window.sum()
+    assert outside == whole.obstacles.size - window.size  # the rest of the whole map: unknown, obstacle
+    assert (cropped.start, cropped.goal) == (
+        (whole.start[0] - x0, whole.start[1] - y0),
+        (whole.goal[0] - x0, whole.goal[1] - y0),
+    )
 
 
 HINTS = [

@@ -79,11 +79,13 @@ def test_world_import_crops_a_ros_map_to_its_known_area_by_default_and_says_so(t
     )
     assert code == 0, captured.err
     world, _ = load_world_checked(out)
-    assert (world.width, world.height, world.cell_size_m) == (67, 63, 0.1)
-    assert world.metadata["crop_px"] == [131, 137, 134, 125]
-    assert world.metadata["origin"][:2] == pytest.approx([-10 + 131 * 0.05, -10 + 137 * 0.05])
+    # The known area plus 0.5 m is the 134x125 pixels from [131, 137]; the cut is grown to the
+    # uncropped map's 0.1 m cell lines (even pixels), so the cells are --no-crop's own.
+    assert (world.width, world.height, world.cell_size_m) == (68, 63, 0.1)
+    assert world.metadata["crop_px"] == [130, 136, 136, 126]
+    assert world.metadata["origin"][:2] == pytest.approx([-10 + 130 * 0.05, -10 + 136 * 0.05])
     assert (
-        "cropped to the 134x125 pixels of the map's known area plus 0.5 m (of 384x384, 94% unknown)"
+        "cropped to the 136x126 pixels of the map's known area plus 0.5 m (of 384x384, 94% unknown)"
         in captured.out
     )
     assert "--no-crop keeps the whole map" in captured.out

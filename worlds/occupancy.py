@@ -146,6 +146,7 @@ def robot_cell_size(
     resolution_m: float,
     robot: RobotSize,
     cells_at=None,
+    occupied_at=None,
 ) -> tuple[float, str]:
     """The cell size ``world import --robot`` picks for a map of pixels, and a note saying why.
 
@@ -155,7 +156,9 @@ def robot_cell_size(
     judged by the largest connected area the robot fits in its configuration space; the
     coarsest that keeps ``KEEP_AREA`` of the best wins, since fewer cells train faster.
     ``cells_at(cell_size)`` gives the user's own start and goal cells, if any: a candidate
-    must keep both where the robot fits, connected.
+    must keep both where the robot fits, connected. ``occupied_at(factor)``, if given, is the
+    map's pixels to judge cells of ``factor`` pixels on (a crop cut on those cells' lines:
+    ``worlds.ros``), else ``occupied`` for every candidate.
     """
     height_px, width_px = occupied.shape
     smallest = max(1, round(smallest_cell_size(width_px, height_px, resolution_m) / resolution_m))
@@ -163,7 +166,8 @@ def robot_cell_size(
     areas = {}
     for factor in range(smallest, largest + 1):
         cell = round(factor * resolution_m, 9)
-        space = inflate(resample_any(occupied, resolution_m, cell), cell, robot.clearance_m)
+        pixels = occupied if occupied_at is None else occupied_at(factor)
+        space = inflate(resample_any(pixels, resolution_m, cell), cell, robot.clearance_m)
         count, labels = free_regions(space)
         if count == 0:
             areas[cell] = 0.0

@@ -268,7 +268,9 @@ CROP_MARGIN_M = 0.5
 """How much unknown space the default crop keeps around the map's known area (free and occupied
 pixels), each side: enough to show the outer walls whole with a little of the unknown beyond,
 so the picture frames the map, without the large unknown field SLAM maps are mostly made of.
-Planning is the same either way: the unknown is obstacle, and so is the outside of the grid."""
+The cut falls on the uncropped map's cell lines (:func:`_on_cell_lines`), so at the same cell
+size the cells are the same either way, and planning is too: the unknown is obstacle, and so is
+the outside of the grid."""
 
 
 def known_box(known: np.ndarray, resolution_m: float) -> tuple[int, int, int, int] | None:
@@ -282,6 +284,37 @@ def known_box(known: np.ndarray, resolution_m: float) -> tuple[int, int, int, in
     x0, y0 = max(0, int(xs.min()) - margin), max(0, int(ys.min()) - margin)
     x1, y1 = min(width, int(xs.max()) + 1 + margin), min(height, int(ys.max()) + 1 + margin)
     return x0, y0, x1 - x0, y1 - y0
+
+
+def _on_cell_lines(box, pixels_per_cell: float, width_px: int, height_px: int) -> tuple[int, int, int, int]:
+    """``box`` (x, y, width, height in pixels) grown to the lines of cells ``pixels_per_cell``
+    pixels wide counted from the map's corner, when a cell is a whole number of pixels (cells of
+    a fractional number of pixels have no common lines with any cut), and clipped to the map."""
+    step = round(pixels_per_cell)
+    if step <= 1 or abs(pixels_per_cell - step) > 1e-9:
+        return box
+    x, y, w, h = box
+    x0, y0 = x // step * step, y // step * step
+    x1, y1 = min(width_px, -(-(x + w) // step) * step), min(height_px, -(-(y + h) // step) * step)
+    return x0, y0, x1 - x0, y1 - y0
+
+
+def _cropped(ros_map, box) -> tuple[np.ndarray, int, int, tuple[float, float, float], Frame]:
+    """The map's occupancy cut to ``box`` (None: the whole map), the cut's corner in pixels, and
+    the world's origin and frame: the map's origin moved by the cut along the map's own axes."""
+    if box is None:
+        occupied, crop_x, crop_y = ros_map.occupied, 0, 0
+    else:
+        crop_x, crop_y, crop_w, crop_h = box
+        occupied = ros_map.occupied[crop_y : crop_y + crop_h, crop_x : crop_x + crop_w].copy()
+    yaw = ros_map.origin[2]
+    shift_x, shift_y = crop_x * ros_map.resolution_m, crop_y * ros_map.resolution_m
+    origin = (
+        ros_map.origin[0] + math.cos(yaw) * shift_x - math.sin(yaw) * shift_y,
+        ros_map.origin[1] + math.sin(yaw) * shift_x + math.cos(yaw) * shift_y,
+        yaw,
+    )
+    return occupied, crop_x, crop_y, origin, Frame(MAP, *(round(v, 9) for v in origin))
 
 
 def _shown_m(point) -> str:
@@ -430,31 +463,28 @@ def import_ros(
     height_px, width_px = ros_map.occupied.shape
     box = known_box(ros_map.known, resolution) if ros_map.known is not None else None
     whole = box is None or box == (0, 0, width_px, height_px)
-    if crop and not whole:
-        crop_x, crop_y, crop_w, crop_h = box
-        occupied = ros_map.occupied[crop_y : crop_y + crop_h, crop_x : crop_x + crop_w].copy()
-    else:
-        occupied, (crop_x, crop_y) = ros_map.occupied, (0, 0)
-    yaw = ros_map.origin[2]
-    shift_x, shift_y = crop_x * resolution, crop_y * resolution  # the crop, along the map's own axes
-    origin = (
-        ros_map.origin[0] + math.cos(yaw) * shift_x - math.sin(yaw) * shift_y,
-        ros_map.origin[1] + math.sin(yaw) * shift_x + math.cos(yaw) * shift_y,
-        yaw,
-    )
-    frame = Frame(MAP, *(round(v, 9) for v in origin))
+    occupied, crop_x, crop_y, origin, frame = _cropped(ros_map, box if crop and not whole else None)
     points = {key: point for key, point in (("start", start_m), ("goal", goal_m)) if point is not None}
     _check_points_on_map(path, ros_map, points)
     notes = []
     strict_robot = robot is not None and made_for_robot
     if strict_robot and cell_size_m is None:
         try:
+            # Each candidate judged on the crop it would get (cut on its own cell lines).
+            def cut(size: float):
+                return _cropped(ros_map, _on_cell_lines(box, size / resolution, width_px, height_px))
+
+            def cells_at(size: float):
+                at = cut(size)[3] if crop and not whole else origin
+                return {key: _metres(point, at, size) for key, point in points.items()}
+
             cell, why = robot_cell_size(
                 path,
                 occupied,
                 resolution,
                 robot,
-                lambda size: {key: _metres(point, origin, size) for key, point in points.items()},
+                cells_at,
+                (lambda factor: cut(factor * resolution)[0]) if crop and not whole else None,
             )
         except WorldError as exc:
             # No cell size leaves the robot room: say where on the finest grid, the map's own
@@ -474,6 +504,11 @@ def import_ros(
             finest = max(1, round(smallest_cell_size(*occupied.shape[::-1], resolution) / resolution))
             raise _cells_to_metres(exc, frame, round(finest * resolution, 9)) from None
         notes.append(why)
+    if crop and not whole:
+        # Cut on the uncropped map's cell lines, so that the cells are the --no-crop import's own
+        # (a cut at an odd pixel would shift every 2-pixel cell by half a cell).
+        box = _on_cell_lines(box, cell / resolution, width_px, height_px)
+        occupied, crop_x, crop_y, origin, frame = _cropped(ros_map, box)
     _check_size(path, ros_map, occupied, cell, crop, box, whole)
     obstacles = resample_any(occupied, resolution, cell)
     given = {key: f"--{key} {point[0]:g},{point[1]:g} m" for key, point in points.items()}
