@@ -277,6 +277,12 @@ def test_the_same_run_gives_the_same_bytes_in_every_storage_and_simulate_bag_is_
                 assert (first / name).read_bytes() == (second / name).read_bytes()
             messages, _, _ = _read(first)  # the sqlite3 bag holds the same messages
             assert len(messages["/odom"]) == len(_trace(run)["t"])
+    # Same bytes under the same output name only: the metadata names the storage file.
+    assert main(["bag", str(run), "--out", str(tmp_path / "3" / "bag.mcap")]) == 0
+    assert (tmp_path / "3" / "bag.mcap").read_bytes() == (run / "bag" / "bag.mcap").read_bytes()
+    assert main(["bag", str(run), "--out", str(tmp_path / "1" / "y.mcap")]) == 0
+    other, same = (tmp_path / "1" / "y.mcap").read_bytes(), (tmp_path / "1" / "x.mcap").read_bytes()
+    assert other != same and len(other) == len(same) and b"y.mcap" in other and b"y.mcap" not in same
     metadata = (run / "bag" / "metadata.yaml").read_text()
     assert "starting_time:\n    nanoseconds_since_epoch: 0" in metadata
     assert str(tmp_path) not in metadata and str(run) not in metadata

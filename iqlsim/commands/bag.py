@@ -3,11 +3,13 @@
 The bag is made by :mod:`sim.bag` (the optional ``ros`` extra) from what the run folder holds:
 ``sim.json`` (the robot, the frame, which plan or path was driven), ``trace.csv`` (every
 pose, speed, torque and clearance) and the plan or path file ``sim.json`` names (checked by its
-SHA-256), on the world it names (or ``--world``). ``simulate --bag`` and ``run --bag`` write
-the same bag into their ``--out`` as ``bag/`` with the other outputs.
+SHA-256), on the world it names (or ``--world``) at the cell size the run drove on (the plan's,
+or sim.json's ``path.cell_size_m``). ``simulate --bag`` and ``run --bag`` write the same bag
+into their ``--out`` as ``bag/`` with the other outputs.
 
 Outputs appear whole or not at all: a bag is written into a temporary sibling of ``--out`` and
-renamed into place. Everything is checked before the first byte is written.
+renamed into place, replacing only a folder that holds a bag's files alone. Everything is
+checked before the first byte is written.
 """
 
 from __future__ import annotations
@@ -204,8 +206,8 @@ def _driven_world(world: World, asked, driven: float | None, config: SimConfig, 
     sized = _sized_world(world, asked, config)
     if sized.cell_size_m != driven:
         raise SimError(
-            f"{record}: the run drove on {world.name}'s cells at {driven:g} m cells, not the {sized.cell_size_m:g} m "
-            f"--cell-size {asked} gives: leave --cell-size out (the run's own is used)"
+            f"{record}: the run drove on world '{world.name}' at {driven:g} m cells, not the {sized.cell_size_m:g} m "
+            f"of --cell-size {asked}: leave --cell-size out (the run's own is used)"
         )
     return sized
 
