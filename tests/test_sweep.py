@@ -146,7 +146,11 @@ def test_the_pool_and_a_local_dask_cluster_give_the_same_runs_bit_for_bit(tmp_pa
 def _wait_for_complete(store: Path, at_least: int, process: subprocess.Popen, timeout_s: float = 240) -> int:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        assert process.poll() is None, "the sweep ended before it could be killed"
+        if process.poll() is not None:
+            said = process.stderr.read() if process.stderr is not None else ""
+            raise AssertionError(
+                f"the sweep ended (exit {process.returncode}) before it could be killed: {said}"
+            )
         if store.exists():
             try:
                 with sqlite3.connect(f"file:{store}?mode=ro", uri=True) as db:

@@ -312,7 +312,7 @@ class _Parser:
                 f"and {len(unknown) - UNKNOWN_KEYS_SHOWN:,} more unknown keys"
                 + (f" to line {last}" if last is not None else "")
                 + ", not listed",
-                "is this a world file? Its keys are " + ", ".join(KNOWN_KEYS),
+                "is this a world file? A world's keys are named on the lines above",
             )
         # Only the known keys go on, each with the node every check below reports the place of
         # (the unknown ones, '<<' among them, were reported above: the loader has no merge keys).
