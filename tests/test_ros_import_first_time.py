@@ -114,15 +114,23 @@ def test_a_cropped_import_has_the_cells_and_picks_of_the_whole_map(tmp_path, cap
 
 
 HINTS = [
-    (MAPS / "ros" / "tb3_sandbox.yaml", "a ROS map_server map"),
-    (MAPS / "movingai" / "arena.map", "a MovingAI map"),
-    (MAPS / "ros" / "tb3_sandbox.pgm", "an image"),
+    (MAPS / "ros" / "tb3_sandbox.yaml", "a ROS map_server map", None),
+    (MAPS / "movingai" / "arena.map", "a MovingAI map", None),
+    # A map_server image: import the map.yaml beside it that names it (its resolution and origin).
+    (
+        MAPS / "ros" / "tb3_sandbox.pgm",
+        "the image of the ROS map tb3_sandbox.yaml",
+        MAPS / "ros" / "tb3_sandbox.yaml",
+    ),
+    (MAPS / "ros" / "testmap.pgm", "the image of the ROS map testmap.yaml", MAPS / "ros" / "testmap.yaml"),
 ]
 
 
-@pytest.mark.parametrize(("source", "what"), HINTS, ids=["ros", "movingai", "image"])
+@pytest.mark.parametrize(
+    ("source", "what", "imported"), HINTS, ids=["ros", "movingai", "image", "testmap_image"]
+)
 @pytest.mark.parametrize("command", ["plan", "run", "world validate"])
-def test_a_map_given_as_a_world_says_how_to_import_it(tmp_path, capsys, source, what, command):
+def test_a_map_given_as_a_world_says_how_to_import_it(tmp_path, capsys, source, what, imported, command):
     out = tmp_path / "out"
     args = ["world", "validate", str(source)] if command == "world validate" else [
         command, "--world", str(source), "--algo", "shortest", "--out", str(out)
@@ -132,14 +140,38 @@ def test_a_map_given_as_a_world_says_how_to_import_it(tmp_path, capsys, source, 
     text = (captured.out + captured.err).strip()
     assert len(text.splitlines()) == 1 and "Traceback" not in text, text
     assert f"this is {what}, not an iqlsim world file" in text
-    assert f"import it first: iqlsim world import {source} --out {source.stem}_world.yaml" in text
+    imported = imported or source
+    assert f"import it first: iqlsim world import {imported} --out {imported.stem}_world.yaml" in text
     assert not out.exists()
 
 
+def test_an_image_no_map_yaml_names_is_to_be_imported_as_an_image(tmp_path, capsys):
+    image = tmp_path / "maze.png"
+    image.write_bytes((MAPS / "ros" / "tb3_sandbox.pgm").read_bytes())  # (any image)
+    (tmp_path / "other.yaml").write_text("image: elsewhere.pgm\nresolution: 0.05\n")
+    assert main(["plan", "--world", str(image), "--algo", "shortest", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "this is an image, not an iqlsim world file" in err
+    assert f"iqlsim world import {image} --out maze_world.yaml" in err
+
+
 @pytest.mark.parametrize("env_id", ["iqlsim/Grid-v0", "iqlsim/DiffDrive-v0"])
-@pytest.mark.parametrize(("source", "what"), HINTS[:2], ids=["ros", "movingai"])
-def test_the_gym_envs_given_a_map_say_how_to_import_it(env_id, source, what):
+@pytest.mark.parametrize(("source", "what", "imported"), HINTS[:2], ids=["ros", "movingai"])
+def test_the_gym_envs_given_a_map_say_how_to_import_it(env_id, source, what, imported):
     with pytest.raises(
         WorldError, match=f"this is {what}, not an iqlsim world file .import it first: iqlsim world import"
     ):
         gymnasium.make(env_id, world=str(source))
+
+
+def test_the_written_worlds_endpoints_carry_no_float_noise(tmp_path):
+    from iqlsim.commands.world import _summary
+    from iqlsim.worlds.world import load_world
+
+    path = tmp_path / "w.yaml"
+    path.write_text(
+        "cell_size: 0.1\nmetadata: {format: ros_map_server, origin: [-3.15, -3.15, 0.0]}\n"
+        "grid: |\n" + "".join(f"  {'.' * 40}\n" for _ in range(40)) + "start: [31, 31]\ngoal: [10, 31]\n"
+    )
+    line = _summary("w.yaml", load_world(path))  # (31 + 0.5) * 0.1 - 3.15 is 4.44e-16 in floats
+    assert "start [31, 31] at (0, 0) m, goal [10, 31] at (-2.1, 0) m" in line, line

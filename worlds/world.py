@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import re
 import shlex
+import stat
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -153,8 +154,13 @@ def _map_to_import(path: str | Path, text: str | None) -> WorldError | None:
         what = "an image"
     else:
         return None
-    stem = safe_name(Path(path).stem)
-    command = f"iqlsim world import {shlex.quote(str(path))} --out {stem}_world.yaml"
+    source = Path(path)
+    if what == "an image":  # the map.yaml beside it that names it, if any: it holds the resolution and origin
+        source = _map_yaml_naming(source) or source
+        if source != Path(path):
+            what = f"the image of the ROS map {source.name}"
+    stem = safe_name(source.stem)
+    command = f"iqlsim world import {shlex.quote(str(source))} --out {stem}_world.yaml"
     return WorldError.single(
         str(path),
         None,
@@ -162,6 +168,27 @@ def _map_to_import(path: str | Path, text: str | None) -> WorldError | None:
         f"this is {what}, not an iqlsim world file",
         f"import it first: {command}, with --robot NAME for the robot it is for",
     )
+
+
+def _map_yaml_naming(image: Path, most: int = 100) -> Path | None:
+    """A map_server map.yaml in ``image``'s folder whose ``image:`` is that file (the first, by
+    name, of at most ``most`` small YAML files), else None."""
+    try:
+        candidates = sorted(p for p in image.parent.iterdir() if p.suffix.lower() in (".yaml", ".yml"))[:most]
+    except OSError:
+        return None
+    for candidate in candidates:
+        try:
+            info = candidate.lstat()
+            if not stat.S_ISREG(info.st_mode) or info.st_size > 65_536:
+                continue
+            text = candidate.read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            continue
+        for match in re.finditer(r"^image\s*:\s*['\"]?([^'\"\n#]+?)['\"]?\s*(?:#.*)?$", text, re.MULTILINE):
+            if (candidate.parent / match[1]).resolve() == image.resolve():
+                return candidate
+    return None
 
 
 def _read_world_text(path: str | Path) -> str:

@@ -92,7 +92,8 @@ def register(subparsers) -> None:
         "--path",
         type=Path,
         help="a path from any planner: a CSV of x,y in metres (header optional; a frame_id column is checked) or a "
-        "nav_msgs/Path YAML as 'ros2 topic echo' prints it, in the world's frame (docs/simulation.md)",
+        "nav_msgs/Path YAML ('path export --format nav_path' or as 'ros2 topic echo' prints it), in the world's "
+        "frame (docs/simulation.md)",
     )
     simulate.add_argument(
         "--out", required=True, type=Path, help="folder for sim.json, trace.csv and the pictures"

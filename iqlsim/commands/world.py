@@ -147,8 +147,12 @@ def _summary(out: str, world: World) -> str:
             f"start {list(world.start)}, goal {list(world.goal)}"
         )
     # A ROS world: the endpoints where ROS tools show them, the centres of their cells.
-    start, goal = frame.points_out(
-        [[(v + 0.5) * world.cell_size_m for v in p] for p in (world.start, world.goal)]
+    # Rounded to the nanometre, as the import's other lines are: no 4.44089e-16 for 0.
+    start, goal = (
+        [round(float(v), 9) + 0.0 for v in point]
+        for point in frame.points_out(
+            [[(v + 0.5) * world.cell_size_m for v in p] for p in (world.start, world.goal)]
+        )
     )
     return (
         f"wrote {out}: {world.width}x{world.height} cells of {world.cell_size_m:g} m, "
