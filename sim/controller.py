@@ -96,6 +96,12 @@ class PDFollower:
     def __init__(self, config: SimConfig):
         self.config = config
         self.dt_s = config.control_dt_s
+        # Read at every control step: the gains and limits once, as they are (the same floats).
+        self._limit_nm, self._wheel_kp, self._wheel_ki = (
+            config.motor_torque_limit_nm,
+            config.wheel_speed_kp,
+            config.wheel_speed_ki,
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -181,12 +187,10 @@ class PDFollower:
 
     def _speed_loop(self, wheel: int, target_radps: float, measured_radps: float) -> float:
         """PI wheel speed loop, torque saturated at the motor limit, integral held when saturated."""
-        cfg = self.config
-        limit = cfg.motor_torque_limit_nm
-        kp = cfg.wheel_speed_kp
+        limit, kp = self._limit_nm, self._wheel_kp
         error = target_radps - measured_radps
         held = self._integral_nm[wheel]
-        integral = held + cfg.wheel_speed_ki * error * self.dt_s
+        integral = held + self._wheel_ki * error * self.dt_s
         unsaturated = kp * error + integral
         # Anti-windup: while the motor is saturated, integrating further in the same direction
         # only stores torque the motor cannot give, to be paid back later as overshoot.

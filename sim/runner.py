@@ -14,6 +14,7 @@ timeout.
 
 from __future__ import annotations
 
+import array
 import math
 import struct
 import time
@@ -30,7 +31,7 @@ from iqlsim.sim.metrics import trace_metrics
 from iqlsim.sim.path_file import MAX_POSES
 from iqlsim.sim.result import SimResult
 from iqlsim.sim.stepper import Measurement
-from iqlsim.sim.trace import Trace
+from iqlsim.sim.trace import TRACE_COLUMNS, Trace
 from iqlsim.worlds import World
 
 #: The most waypoints a plan may have per free cell of its world, by state model: a greedy path
@@ -140,10 +141,12 @@ def simulate(
         env.reset()
         measurement = env.last_measurement
         max_steps = int(np.ceil(env.time_limit_s / config.control_dt_s)) + 1
-        recorder = Trace.recorder(max_steps + 1)
-        recorder.append(_row(measurement), measurement.in_contact)
+        # The trace's rows, flat (TRACE_COLUMNS in order, 8 bytes a value), and its contact flags:
+        # extending an array of doubles by a row's tuple costs a fifth of a numpy row's assignment.
+        table, contacts = array.array("d", _row(measurement)), bytearray((measurement.in_contact,))
         deadline = time.monotonic() + config.wall_clock_limit_s
-        command, advance, append, rounded = follower.command, env.advance, recorder.append, _FLOAT32_PAIR
+        command, advance, rounded = follower.command, env.advance, _FLOAT32_PAIR
+        extend, flag = table.extend, contacts.append
         failure, reached_goal = None, False
         for step in range(1, max_steps + 1):
             state = measurement.state
@@ -166,7 +169,8 @@ def simulate(
             measurement, _, terminated, truncated, failure, reached_goal = advance(
                 left * limit, right * limit
             )
-            append(_row(measurement), measurement.in_contact)
+            extend(_row(measurement))
+            flag(measurement.in_contact)
             if terminated or truncated:
                 break
             if step % CLOCK_EVERY_STEPS == 0:
@@ -177,7 +181,11 @@ def simulate(
                     on_time(step * config.control_dt_s)
     finally:
         env.close()
-    trace = recorder.trace()
+    rows = np.frombuffer(table, dtype=np.float64).reshape(-1, len(TRACE_COLUMNS))
+    trace = Trace(
+        **{name: rows[:, k].copy() for k, name in enumerate(TRACE_COLUMNS)},
+        in_contact=np.frombuffer(bytes(contacts), dtype=np.uint8).astype(bool),
+    )
     result = SimResult(
         reached_goal=reached_goal and failure is None,
         failure=failure,
