@@ -58,23 +58,23 @@ TILE_CELLS = 64
 #: answers alone wherever an obstacle lies within about 2 m.
 BUCKET_CELLS = 4
 #: The clearance query reuses the footprint index's candidates while the robot stays this close
-#: to the point they were found for (Scene._reused): a control step moves a robot millimetres. A
-#: reuse is taken only when it provably gives the full query's answer, which needs the chassis to
-#: reach at least twice this beyond its base point (every bundled robot's does, by 4 cm or more).
-NEAR_SLACK_M = 0.03
+#: to the point they were found for (Scene._reused): a control step moves a robot millimetres, so
+#: the index is asked again every 15 control steps or so at top speed. Larger, the candidates
+#: kept grow (each is measured in Python at every control step); the answer is the full query's
+#: whatever this is.
+NEAR_SLACK_M = 0.1
 # Rounding in the bounds of Scene._reused: a few units in the last place of a metre or so.
 _ROUNDING_M = 1e-9
 
 
 class _NearCache(NamedTuple):
-    """The footprint index's answer at one point, widened by ``2 * NEAR_SLACK_M``: the candidates
-    as (rectangle, its box shape, where the box's centre stands)."""
+    """The footprint index's candidates around one point, widened by ``2 * NEAR_SLACK_M``: each
+    as (x0, y0, x1, y1, its box shape, where the box's centre stands)."""
 
     x_m: float
     y_m: float
     reach_m: float
-    candidates: list[tuple[int, int, list[float]]]
-    nearest_m: float
+    candidates: list[tuple[float, float, float, float, int, list[float]]]
 
 
 def merge_cells(obstacles: np.ndarray) -> list[tuple[int, int, int, int]]:
@@ -203,34 +203,51 @@ class Scene:
         At a point ``p0`` the index is asked for every rectangle within ``n0 + reach + 2 s``
         (``n0`` the nearest footprint's distance from ``p0``, ``s`` = ``NEAR_SLACK_M``). At a
         point ``p`` within ``delta <= s`` of ``p0`` a footprint's distance differs from its
-        distance at ``p0`` by at most ``delta`` (it is 1-Lipschitz), so the nearest ``n`` at
-        ``p`` is at most ``n0 + delta`` and every rectangle the full query would ask at ``p``
-        (within ``n + reach``) is among those candidates; the cap ``n0 + delta`` plus a
-        centimetre is at least the full query's ``n`` plus one. pybullet's distance to a box does
-        not depend on the cap (it only filters), so the smallest distance over these candidates,
-        once it is at most ``n0 - delta`` (a lower bound of ``n``: the chassis is nearer than
-        its base point, by its own size, to any wall), is what the full query returns, bit for
-        bit: the box it belongs to lies within ``n + reach`` of ``p`` (the chassis lies within
-        ``reach`` of its base point, which the full query assumes too) and within its cap.
-        Otherwise (a robot pushed against a wall, flung or toppled) the full query runs.
-        ``tests/test_sim_scene.py`` holds the two equal along random walks.
+        distance at ``p0`` by at most ``delta`` (it is 1-Lipschitz), so the nearest footprint at
+        ``p`` and every rectangle within ``n + reach`` of ``p`` (``n`` the nearest's distance,
+        at most ``n0 + delta``) are among those candidates. Their footprint distances from ``p``
+        are measured here as the index measures them (the same formula in Python floats, so
+        ``n`` to a few units in the last place), and pybullet is asked for those within
+        ``n + reach``, with the cap ``n`` plus a centimetre: the full query's rectangles and cap,
+        up to rounding, which the bounds below absorb. pybullet's distance to a box does not
+        depend on the cap (it only filters), so the smallest distance found, once it is below
+        ``n`` (the chassis is nearer than its base point, by its own size, to any wall), is the
+        full query's answer, bit for bit: its box lies within ``n + reach`` of ``p`` (the chassis
+        lies within ``reach`` of its base point, which the full query assumes too) and within
+        its cap, and a rectangle asked here beyond the full query's (by rounding) lies at least
+        ``n`` from the chassis, further than that answer. Otherwise (a robot flung or toppled)
+        the full query runs. ``tests/test_sim_speedups.py`` holds the two equal along random walks.
         """
-        near, delta = self._near, math.inf
-        if near is not None and near.reach_m == reach_m:
-            delta = math.hypot(x_m - near.x_m, y_m - near.y_m)
-        if not delta <= NEAR_SLACK_M:  # (a NaN too)
-            candidates, nearest = self.index.near(x_m, y_m, reach_m + 2 * NEAR_SLACK_M + _ROUNDING_M)
-            boxes = [
-                (rectangle, self.box_shapes[rectangle], self._centres[rectangle])
-                for rectangle in candidates.tolist()
-            ]
-            near = self._near = _NearCache(x_m, y_m, reach_m, boxes, nearest)
-            delta = 0.0
-        cap = near.nearest_m + delta + 0.01 + _ROUNDING_M
-        # _closest_m for each candidate, written out (asked at every control step).
+        near = self._near
+        if (
+            near is None
+            or near.reach_m != reach_m
+            or not math.hypot(x_m - near.x_m, y_m - near.y_m) <= NEAR_SLACK_M  # (a NaN too)
+        ):
+            candidates, _ = self.index.near(x_m, y_m, reach_m + 2 * NEAR_SLACK_M + _ROUNDING_M)
+            footprints, shapes, centres = self.footprints_m, self.box_shapes, self._centres
+            near = self._near = _NearCache(
+                x_m,
+                y_m,
+                reach_m,
+                [(*footprints[r].tolist(), shapes[r], centres[r]) for r in candidates.tolist()],
+            )
+        # sim.footprint_index.point_rectangle_distances for each candidate, in Python floats.
+        distances = []
+        nearest = math.inf
+        for x0, y0, x1, y1, _, _ in near.candidates:
+            distance = math.hypot(max(max(x0 - x_m, 0.0), x_m - x1), max(max(y0 - y_m, 0.0), y_m - y1))
+            distances.append(distance)
+            if distance < nearest:
+                nearest = distance
+        within = nearest + reach_m + _ROUNDING_M
+        cap = nearest + 0.01 + _ROUNDING_M
+        # _closest_m for each candidate within reach, written out (asked at every control step).
         best = math.inf
         closest_points, client_id = self._closest_points, self._client_id
-        for _, shape, centre in near.candidates:
+        for (_, _, _, _, shape, centre), distance in zip(near.candidates, distances):
+            if not distance <= within:
+                continue
             for point in closest_points(
                 robot_body,
                 -1,
@@ -240,10 +257,10 @@ class Scene:
                 collisionShapePositionB=centre,
                 physicsClientId=client_id,
             ):
-                distance = point[8]
-                if distance < best:  # (min's rule: the first of equals, a NaN never)
-                    best = distance
-        if best <= near.nearest_m - delta - _ROUNDING_M:
+                found = point[8]
+                if found < best:  # (min's rule: the first of equals, a NaN never)
+                    best = found
+        if best <= nearest - _ROUNDING_M:
             return float(best)
         return None
 
