@@ -354,21 +354,24 @@ def test_a_run_past_its_wall_clock_limit_ends_as_wall_clock(monkeypatch):
 @pytest.mark.physics
 def test_the_trace_in_arrays_is_the_trace_of_rows_it_replaced(monkeypatch):
     import iqlsim.sim.runner as runner
-    from iqlsim.sim.diffdrive_env import OBS
+    from iqlsim.sim.diffdrive_env import OBS, DiffDriveEnv, PDPolicy
     from iqlsim.sim.trace import Trace, TraceRecorder
 
-    seen = []
-
-    class Recording(runner.DiffDriveEnv):
-        def reset(self, **kwargs):
-            observation, info = super().reset(**kwargs)
-            seen.append((observation.copy(), dict(info)))
-            return observation, info
-
-        def step(self, action):
-            observation, *rest, info = super().step(action)
-            seen.append((observation.copy(), dict(info)))
-            return (observation, *rest, info)
+    def rows_of(world, points, config):
+        """(observation, info) of every row, PDPolicy driving the env's own step: the rows
+        simulate() kept before it kept arrays (and drove the env's advance)."""
+        env, policy = DiffDriveEnv(world, points, config), PDPolicy(config)
+        try:
+            _, info = env.reset()
+            seen, done = [], False
+            while True:
+                seen.append((env.unclipped_observation.copy(), dict(info)))
+                if done:
+                    return seen
+                _, _, terminated, truncated, info = env.step(policy(env.unclipped_observation))
+                done = terminated or truncated
+        finally:
+            env.close()
 
     def old_row(observation, info):  # the dict per row of before
         return {
@@ -386,11 +389,10 @@ def test_the_trace_in_arrays_is_the_trace_of_rows_it_replaced(monkeypatch):
             "in_contact": info["in_contact"],
         }
 
-    monkeypatch.setattr(runner, "DiffDriveEnv", Recording)
     monkeypatch.setattr(TraceRecorder, "FIRST_ROWS", 7)  # the table grows many times
     world, points = _shortest_run()
     run = runner.simulate(world, points, SimConfig())
-    before = Trace.from_rows([old_row(*pair) for pair in seen])
+    before = Trace.from_rows([old_row(*pair) for pair in rows_of(world, points, SimConfig())])
     assert run.result.reached_goal and len(run.trace) == len(before) > 7
     assert run.trace.to_csv() == before.to_csv()
     assert np.array_equal(run.trace.in_contact, before.in_contact)
@@ -494,7 +496,9 @@ def _children(pid: int) -> list[int]:
 @pytest.mark.physics
 def test_sigterm_stops_compare_simulate_its_workers_and_frees_the_pipes(tmp_path):
     out = tmp_path / "out"
-    args = ["compare", "--world", "two_walls", "--algos", "cql", "--runs", "4", "--simulate", "--jobs", "2"]
+    # Enough runs that the command is still at work when its workers are seen (4 runs were
+    # trained and driven within that moment once the physics got faster).
+    args = ["compare", "--world", "two_walls", "--algos", "cql", "--runs", "16", "--simulate", "--jobs", "2"]
     process = subprocess.Popen(
         [*IQLSIM, *args, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path
     )

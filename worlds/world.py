@@ -321,7 +321,7 @@ class _Parser:
                 if len(unknown) <= UNKNOWN_KEYS_SHOWN + 1:
                     line, col = _mark(key_node)
                     self.add(
-                        line, col, f"unknown key {shown(key, 40)}", "known keys are " + ", ".join(KNOWN_KEYS)
+                        line, col, f"unknown key {shown(key, 30)}", "known keys: " + ", ".join(KNOWN_KEYS)
                     )
             elif key in nodes:
                 line, col = _mark(key_node)
