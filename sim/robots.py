@@ -60,7 +60,10 @@ ROBOT_FIELDS = (
     "goal_tolerance_m",
     "clearance_margin_m",
 )
-_ABOUT = ("name", "title", "sources", "notes")
+ABOUT_KEYS = ("name", "title", "sources", "notes")
+"""The keys that say which robot a file describes and where its numbers come from."""
+REQUIRED_KEYS = ("name", "title", "sources")
+"""The keys every robot file gives (iqlsim.schemas declares each of ABOUT_KEYS for editors)."""
 _MAX_BYTES = 64 * 1024  # a robot file is a few dozen lines
 DEFAULT_ROBOT = "default"
 
@@ -144,14 +147,14 @@ def parse_robot(text: str, path: str = "<text>") -> Robot:
         key = key_node.value
         if key in about or key in values:
             raise fail(key_node, f"'{key}' is given twice", "keep one")
-        if key in _ABOUT:
+        if key in ABOUT_KEYS:
             about[key] = _about_value(key, value_node, fail)
         elif key in ROBOT_FIELDS:
             values[key] = _field_value(key, hints[key], value_node, fail)
         else:
-            known = ", ".join((*_ABOUT, *ROBOT_FIELDS))
+            known = ", ".join((*ABOUT_KEYS, *ROBOT_FIELDS))
             raise fail(key_node, f"unknown key '{str(key)[:60]}'", f"a robot file may set: {known}")
-    for key in ("name", "title", "sources"):
+    for key in REQUIRED_KEYS:
         if key not in about:
             raise fail(root, f"'{key}' is missing", f"add '{key}:' (docs/robots.md shows a robot file)")
     robot = Robot(about["name"], about["title"], tuple(about["sources"]), values, path)
