@@ -375,7 +375,10 @@ def _simulate(runs, worlds, states, algos, protocols, robots, paths, args):
             print(
                 f"iqlsim compare: driving {len(runs)} plans in pybullet ({name})", file=sys.stderr, flush=True
             )
-        with CountProgress("iqlsim compare", f"driving ({name})", None, "paths", args.quiet) as driving:
+        # Plans that share a path are driven once (the physics is deterministic): the count is
+        # of distinct paths, fewer than the plans when learners converged on one.
+        label = f"driving ({name}), each distinct path once"
+        with CountProgress("iqlsim compare", label, None, "paths", args.quiet) as driving:
             physics = simulate_runs(robot.drives_on, runs, robot.config, jobs=args.jobs, progress=driving.set)
         for run, measured in zip(runs, physics, strict=True):
             run["physics"][name] = measured
