@@ -118,3 +118,90 @@ def test_the_robot_schema_and_the_loader_give_the_same_verdict(text, valid):
         loader = False
     errors = [e.message for e in _validator("robot.schema.json").iter_errors(_document(text, "robot"))]
     assert (loader, not errors) == (valid, valid), errors
+
+
+# -- the sweep file --------------------------------------------------------------------------
+SWEEP_AT = ROOT / "sweep.yaml"  # the paths below are relative to the repository's root
+ARENA = "movingai: tests/fixtures/maps/movingai/arena.map"
+SCEN = "scen: docs/results/arena/arena-50.scen"
+
+
+def test_the_sweep_schema_declares_every_key_the_reader_knows(monkeypatch):
+    from iqlsim.sweep import sweep_file
+
+    schema = schemas.sweep_schema()
+    assert list(schema["properties"]) == list(sweep_file.KEYS)
+    assert list(schema["$defs"]["map"]["properties"]) == list(sweep_file.MAP_KEYS)
+    assert "robot" not in schema["properties"]["sim"]["properties"]
+    assert {"state", "protocol"}.isdisjoint(schema["properties"]["planner"]["properties"])
+    monkeypatch.setattr(sweep_file, "KEYS", (*sweep_file.KEYS, "budget"))
+    monkeypatch.setattr(sweep_file, "MAP_KEYS", (*sweep_file.MAP_KEYS, "frame"))
+    with pytest.raises(ValueError, match="does not declare: budget, maps: frame"):
+        schemas.sweep_schema()
+
+
+def test_the_sweep_schema_accepts_the_committed_example():
+    text = (ROOT / "docs" / "results" / "arena" / "sweep.yaml").read_text()
+    errors = list(_validator("sweep.schema.json").iter_errors(_document(text, "sweep")))
+    assert errors == [], [e.message for e in errors]
+
+
+SWEEP_CASES = [
+    ("maps: [two_walls]\n", True),
+    (
+        "maps: [two_walls]\nplanners: [cql, iql+eq3]\nstates: cell\nprotocols: [paper, anneal@30]\n"
+        "seeds: {first: 5, count: 3}\nsimulate: true\nrobots: [burger]\ncell_size: fit\n",
+        False,  # iql+eq3 is no variant
+    ),
+    (
+        "maps: [two_walls]\nplanners: [cql, cql+eq3]\nstates: cell\nprotocols: [paper, anneal@30]\n"
+        "seeds: {first: 5, count: 3}\nsimulate: true\nrobots: [burger]\ncell_size: fit\n",
+        True,
+    ),
+    ("name: walls-2\ndescription: two walls\nmaps:\n  - world: two_walls\n    family: walls\n", True),
+    (f"maps:\n  - {{{ARENA}, {SCEN}, problems: 0-4}}\n", True),
+    (f"maps:\n  - {{{ARENA}, {SCEN}, problems: [0, 7]}}\n", True),
+    ("maps: [two_walls]\nplanner: {gamma: 0.9, epsilon_schedule: harmonic}\nsim: {physics_hz: 480}\n", True),
+    ("maps: [two_walls]\ncell_size: 0.5\n", True),
+    ("", False),
+    ("planners: [cql]\n", False),
+    ("maps: []\n", False),
+    ("maps: [two_walls]\nplanners: [dqn]\n", False),
+    ("maps: [two_walls]\nplanners: [cql, cql]\n", False),
+    ("maps: [two_walls]\nstates: [grid]\n", False),
+    ("maps: [two_walls]\nprotocols: [fast]\n", False),
+    ("maps: [two_walls]\nprotocols: [paper@0]\n", False),
+    ("maps: [two_walls]\nseeds: 0\n", False),
+    ("maps: [two_walls]\nseeds: 10001\n", False),
+    ("maps: [two_walls]\nseeds: {first: 1}\n", False),
+    ("maps: [two_walls]\nseeds: {count: 3, last: 9}\n", False),
+    ("maps: [two_walls]\nsimulate: maybe\n", False),
+    ("maps: [two_walls]\ncolour: red\n", False),
+    ("maps: [two_walls]\nplanner: {state: cell}\n", False),
+    ("maps: [two_walls]\nplanner: {warp: 1}\n", False),
+    ("maps: [two_walls]\nplanner: {epsilon_schedule: linear}\n", False),
+    ("maps: [two_walls]\nsim: {robot: burger}\n", False),
+    ("maps: [two_walls]\nsim: {physics_hz: 10}\n", False),
+    ("maps: [two_walls]\ncell_size: 0\n", False),
+    ("maps: [two_walls]\nname: my sweep\n", False),
+    ("maps:\n  - {world: two_walls, ros: m.yaml}\n", False),
+    ("maps:\n  - {family: walls}\n", False),
+    ("maps:\n  - {world: two_walls, scen: a.scen}\n", False),
+    ("maps:\n  - {world: two_walls, cell_size: 0.5}\n", False),
+    ("maps:\n  - {world: two_walls, size: 3}\n", False),
+    (f"maps:\n  - {{{ARENA}, problems: 0-4}}\n", False),
+    (f"maps:\n  - {{{ARENA}, {SCEN}, problems: [1, 1]}}\n", False),
+]
+
+
+@pytest.mark.parametrize(("text", "valid"), SWEEP_CASES, ids=[f"sweep{i}" for i in range(len(SWEEP_CASES))])
+def test_the_sweep_schema_and_the_reader_give_the_same_verdict(text, valid):
+    from iqlsim.sweep.sweep_file import SweepError, parse_spec
+
+    try:
+        parse_spec(text, str(SWEEP_AT))
+        reader = True
+    except SweepError:
+        reader = False
+    errors = [e.message for e in _validator("sweep.schema.json").iter_errors(_document(text, "sweep"))]
+    assert (reader, not errors) == (valid, valid), errors

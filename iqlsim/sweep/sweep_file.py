@@ -63,6 +63,10 @@ KEYS = (
 )
 MAP_KINDS = ("world", "ros", "movingai")
 MAP_KEYS = (*MAP_KINDS, "family", "name", "scen", "problems", "cell_size")
+PLANNER_EXCLUDED = ("state", "protocol")
+"""PlannerConfig fields ``planner:`` may not set: ``states`` and ``protocols`` give them."""
+SIM_EXCLUDED = ("robot",)
+"""SimConfig fields ``sim:`` may not set: ``robots`` gives it (iqlsim.schemas reads these too)."""
 
 
 class SweepError(UsageError):
@@ -319,8 +323,8 @@ def parse_spec(text: str, path: str = "<text>") -> SweepSpec:
             if reader.scalar(value("cell_size"), "cell_size") == FIT
             else reader.cell_size(value("cell_size"), "cell_size", simulated=bool(robots))
         )
-    planner = _options(reader, value("planner"), "planner", PlannerConfig, exclude=("state", "protocol"))
-    sim = _options(reader, value("sim"), "sim", SimConfig, exclude=("robot",))
+    planner = _options(reader, value("planner"), "planner", PlannerConfig, exclude=PLANNER_EXCLUDED)
+    sim = _options(reader, value("sim"), "sim", SimConfig, exclude=SIM_EXCLUDED)
     for robot, preset in (presets or {"default": resolve_robot("default")}).items():
         try:  # the options on top of each robot must make a valid config
             dataclasses.replace(preset.config(), **sim).validate()
