@@ -302,7 +302,7 @@ class DiffDriveEnv(gymnasium.Env):
         self._path_left = self._left(measurement)
         self._best_path_left = self._path_left
         self._best_time_s = 0.0
-        self._was_in_contact = measurement.in_contact
+        self._was_in_contact = measurement.in_contact or measurement.in_contact_moving
         self._path_xy = [(measurement.state.x_m, measurement.state.y_m)]
         self.last_measurement = measurement
         observation = self._observation(measurement)
@@ -352,7 +352,8 @@ class DiffDriveEnv(gymnasium.Env):
         self._path_xy.append((state.x_m, state.y_m))
         self.last_measurement = measurement
 
-        in_contact = measurement.in_contact
+        # A moving body's contact ends a run under "stop" as a wall's does (docs/simulation.md).
+        in_contact = measurement.in_contact or measurement.in_contact_moving
         new_contact = in_contact and not self._was_in_contact
         self._was_in_contact = in_contact
         at_end = (

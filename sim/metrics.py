@@ -230,13 +230,87 @@ class TraceMetrics:
     cross_track_rms_m: float
     cross_track_max_m: float
     heading_change_rad: float
+    #: The moving and unknown bodies' figures (docs/simulation.md, Moving obstacles); None in a
+    #: world without them, whose sim.json has none of their keys.
+    moving: MovingMetrics | None = None
+
+
+@dataclass(frozen=True)
+class MovingCollision:
+    """One collision with a moving body: when it began, which body, and whose fault it was."""
+
+    time_s: float
+    body: str
+    kind: str
+    fault: str
+    approach_mps: float
+
+    def to_dict(self) -> dict:
+        return {
+            "time_s": self.time_s,
+            "body": self.body,
+            "kind": self.kind,
+            "fault": self.fault,
+            "approach_mps": self.approach_mps,
+        }
+
+
+@dataclass(frozen=True)
+class MovingMetrics:
+    """The figures against the moving and unknown bodies, apart from the walls'. The clearance
+    is over the rows where some body is present (None if none ever is)."""
+
+    min_clearance_moving_m: float | None
+    mean_clearance_moving_m: float | None
+    time_near_moving_s: float
+    collisions_moving: int
+    collisions_moving_robot_fault: int
+    collisions_moving_body_fault: int
+    moving_collisions: tuple[MovingCollision, ...]
+
+
+def moving_metrics(trace: Trace, margin_m: float, bodies) -> MovingMetrics:
+    """The :class:`MovingMetrics` of a trace with moving columns; ``bodies`` are the world's
+    ``dynamics.bodies`` (for the names and kinds of the bodies hit)."""
+    clearance = np.asarray(trace.clearance_moving, dtype=float)
+    dt = step_durations_s(trace.t)
+    present = np.isfinite(clearance)
+    low = mean = None
+    if present.any():
+        low = float(np.min(clearance[present]))
+        mean = _time_mean(clearance[present], dt[present])
+    collisions = tuple(
+        MovingCollision(
+            time_s=float(hit.time_s),
+            body=bodies[hit.body].name,
+            kind=bodies[hit.body].kind,
+            fault=hit.fault,
+            approach_mps=float(hit.approach_mps),
+        )
+        for hit in trace.moving_hits
+    )
+    by_robot = sum(c.fault == "robot" for c in collisions)
+    return MovingMetrics(
+        min_clearance_moving_m=low,
+        mean_clearance_moving_m=mean,
+        time_near_moving_s=float(np.sum(dt[present & (clearance < margin_m)])),
+        collisions_moving=count_onsets(trace.in_contact_moving),
+        collisions_moving_robot_fault=by_robot,
+        collisions_moving_body_fault=len(collisions) - by_robot,
+        moving_collisions=collisions,
+    )
 
 
 def trace_metrics(
-    trace: Trace, planned_m: np.ndarray, near_obstacle_margin_m: float, torque_limit_nm: float
+    trace: Trace,
+    planned_m: np.ndarray,
+    near_obstacle_margin_m: float,
+    torque_limit_nm: float,
+    bodies=(),
 ) -> TraceMetrics:
     """All trace figures of one run against its planned polyline (metres, world frame), with
-    the torques also against the motors' limit."""
+    the torques also against the motors' limit, and against the world's moving ``bodies``
+    when the trace has their columns."""
     min_clearance, mean_clearance, near_s = clearance_stats(trace.t, trace.clearance, near_obstacle_margin_m)
     rms_cross, max_cross = cross_track_m(trace.t, trace.xy, planned_m)
     peak = torque_peak_nm(trace.torque_left, trace.torque_right)
@@ -260,4 +334,7 @@ def trace_metrics(
         cross_track_rms_m=rms_cross,
         cross_track_max_m=max_cross,
         heading_change_rad=heading_change_rad(trace.yaw),
+        moving=None
+        if trace.clearance_moving is None
+        else moving_metrics(trace, near_obstacle_margin_m, bodies),
     )

@@ -29,6 +29,17 @@ METRIC_KEYS = (
     "cross_track_max_m",
     "heading_change_rad",
 )
+#: The keys ``sim.json`` adds for a world with moving or unknown bodies (and only there, so a
+#: static world's sim.json is what it always was): docs/simulation.md, Moving obstacles.
+MOVING_METRIC_KEYS = (
+    "min_clearance_moving_m",
+    "mean_clearance_moving_m",
+    "time_near_moving_s",
+    "collisions_moving",
+    "collisions_moving_robot_fault",
+    "collisions_moving_body_fault",
+    "moving_collisions",
+)
 
 
 @dataclass(frozen=True)
@@ -51,4 +62,9 @@ class SimResult:
         for key in METRIC_KEYS[2:]:
             value = getattr(self.metrics, key)
             out[key] = value.to_dict() if isinstance(value, PerWheel) else value
+        moving = self.metrics.moving
+        if moving is not None:
+            for key in MOVING_METRIC_KEYS:
+                out[key] = getattr(moving, key)
+            out["moving_collisions"] = [collision.to_dict() for collision in moving.moving_collisions]
         return out

@@ -31,7 +31,7 @@ from iqlsim.sim.metrics import trace_metrics
 from iqlsim.sim.path_file import MAX_POSES
 from iqlsim.sim.result import SimResult
 from iqlsim.sim.stepper import Measurement
-from iqlsim.sim.trace import TRACE_COLUMNS, Trace
+from iqlsim.sim.trace import MOVING_COLUMNS, TRACE_COLUMNS, Trace
 from iqlsim.worlds import World
 
 #: The most waypoints a plan may have per free cell of its world, by state model: a greedy path
@@ -65,6 +65,11 @@ def _row(measurement: Measurement) -> tuple[float, ...]:
         measurement.torque_right_nm,
         measurement.clearance_m,
     )
+
+
+def _row_moving(measurement: Measurement) -> tuple[float, ...]:
+    """A trace row with MOVING_COLUMNS after TRACE_COLUMNS (a world with moving bodies)."""
+    return (*_row(measurement), measurement.clearance_moving_m)
 
 
 def check_waypoint_count(world: World, count: int, source: str, state: str = "cell_heading") -> None:
@@ -140,10 +145,16 @@ def simulate(
         # is the env's bit for bit (tests/test_sim_speedups.py drives both).
         env.reset()
         measurement = env.last_measurement
+        with_moving = not world.dynamics.empty
+        row = _row_moving if with_moving else _row
+        # The moving bodies' contact flags, and the first hit of each run of contact steps.
+        contacts_moving, hits = bytearray((measurement.in_contact_moving,)), []
+        if measurement.in_contact_moving:
+            hits.append(measurement.moving_hit)
         max_steps = int(np.ceil(env.time_limit_s / config.control_dt_s)) + 1
         # The trace's rows, flat (TRACE_COLUMNS in order, 8 bytes a value), and its contact flags:
         # extending an array of doubles by a row's tuple costs a fifth of a numpy row's assignment.
-        table, contacts = array.array("d", _row(measurement)), bytearray((measurement.in_contact,))
+        table, contacts = array.array("d", row(measurement)), bytearray((measurement.in_contact,))
         deadline = time.monotonic() + config.wall_clock_limit_s
         command, advance, rounded = follower.command, env.advance, _FLOAT32_PAIR
         extend, flag = table.extend, contacts.append
@@ -169,8 +180,12 @@ def simulate(
             measurement, _, terminated, truncated, failure, reached_goal = advance(
                 left * limit, right * limit
             )
-            extend(_row(measurement))
+            extend(row(measurement))
             flag(measurement.in_contact)
+            if with_moving:
+                if measurement.in_contact_moving and not contacts_moving[-1]:
+                    hits.append(measurement.moving_hit)
+                contacts_moving.append(measurement.in_contact_moving)
             if terminated or truncated:
                 break
             if step % CLOCK_EVERY_STEPS == 0:
@@ -181,14 +196,24 @@ def simulate(
                     on_time(step * config.control_dt_s)
     finally:
         env.close()
-    rows = np.frombuffer(table, dtype=np.float64).reshape(-1, len(TRACE_COLUMNS))
+    names = TRACE_COLUMNS + (MOVING_COLUMNS if with_moving else ())
+    rows = np.frombuffer(table, dtype=np.float64).reshape(-1, len(names))
+    moving = {}
+    if with_moving:
+        moving = {
+            "in_contact_moving": np.frombuffer(bytes(contacts_moving), dtype=np.uint8).astype(bool),
+            "moving_hits": tuple(hits),
+        }
     trace = Trace(
-        **{name: rows[:, k].copy() for k, name in enumerate(TRACE_COLUMNS)},
+        **{name: rows[:, k].copy() for k, name in enumerate(names)},
         in_contact=np.frombuffer(bytes(contacts), dtype=np.uint8).astype(bool),
+        **moving,
     )
     result = SimResult(
         reached_goal=reached_goal and failure is None,
         failure=failure,
-        metrics=trace_metrics(trace, points, config.near_obstacle_margin_m, config.motor_torque_limit_nm),
+        metrics=trace_metrics(
+            trace, points, config.near_obstacle_margin_m, config.motor_torque_limit_nm, world.dynamics.bodies
+        ),
     )
     return SimRun(result=result, trace=trace, waypoints_m=points)

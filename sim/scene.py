@@ -40,11 +40,20 @@ GRAVITY_MPS2 = 9.81
 # Collision groups: the robot's wheel spheres meet only the floor (sim/assets/diffdrive.urdf).
 # Group 1 is Bullet's default filter group, the one ray tests belong to; no body takes it.
 RAY_GROUP, FLOOR_GROUP, OBSTACLE_GROUP, ROBOT_GROUP, WHEEL_GROUP = 1, 2, 4, 8, 16
-ALL_GROUPS = RAY_GROUP | FLOOR_GROUP | OBSTACLE_GROUP | ROBOT_GROUP | WHEEL_GROUP
+#: The world's moving and unknown bodies (worlds/dynamics.py): a group of their own, so that their
+#: contacts are told apart from the static obstacles' by group as well as by body.
+MOVING_GROUP = 32
+ALL_GROUPS = RAY_GROUP | FLOOR_GROUP | OBSTACLE_GROUP | ROBOT_GROUP | WHEEL_GROUP | MOVING_GROUP
 # Obstacles and walls meet the robot's chassis and caster (and rays) only: static against static
 # (the floor, each other) would make Bullet generate a box-on-plane contact for every box at
 # every step, and the wheel spheres stick out past the chassis (sim/assets/diffdrive.urdf).
 OBSTACLE_MASK = RAY_GROUP | ROBOT_GROUP
+#: The moving bodies meet the robot's chassis and the rays too, never the floor, the static
+#: obstacles or each other (they are placed, not pushed: docs/simulation.md, Moving obstacles).
+MOVING_MASK = RAY_GROUP | ROBOT_GROUP
+#: Where a body that is not present (an ``unknown:`` body before it appears) is parked: far below
+#: and beside the world, body k a metre further than body k - 1, out of every query's reach.
+PARKED_M = (-1000.0, -1000.0, -1000.0)
 # pybullet's default filter mode lets a pair collide if *either* side's mask takes the other's
 # group; 0 makes it *both*, the meaning the groups above are written for.
 FILTER_GROUP_A_MASK_B_AND_GROUP_B_MASK_A = 0
@@ -106,6 +115,123 @@ def merge_cells(obstacles: np.ndarray) -> list[tuple[int, int, int, int]]:
     return sorted(rectangles, key=lambda r: (r[1], r[0]))
 
 
+#: A moving body's contact is the robot's fault when the chassis, at the contact point, moves
+#: towards the body faster than this (m/s); else the body's (it walked into the robot).
+FAULT_SPEED_MPS = 0.05
+
+
+class MovingHit(NamedTuple):
+    """A contact (or overlap) between the chassis and a moving body, at one physics step."""
+
+    time_s: float
+    #: The body's index in ``world.dynamics.bodies``.
+    body: int
+    #: The chassis' velocity at the contact point along the normal, towards the body (m/s):
+    #: positive when the robot moves into it.
+    approach_mps: float
+
+    @property
+    def fault(self) -> str:
+        """``robot`` if the robot moved into the body beyond ``FAULT_SPEED_MPS``, else ``body``."""
+        return "robot" if self.approach_mps > FAULT_SPEED_MPS else "body"
+
+
+class MovingBodies:
+    """The world's moving and unknown bodies (``world.dynamics.bodies``, in their order) as
+    kinematic pybullet bodies: massless, so the solver never moves them, and placed at
+    ``pose_at(t)`` before every physics step that ends at ``t`` (:meth:`place`), a body that
+    is not ``present_at(t)`` parked at ``PARKED_M`` (all are made at the start, the same bodies
+    in every run). Their positions are a function of the sim
+    clock alone, so a run is as deterministic as a static one."""
+
+    def __init__(self, client: BulletClient, world: World, config: SimConfig):
+        self.specs = world.dynamics.bodies
+        self._client_id = client._client
+        self._reset_pose = pybullet.resetBasePositionAndOrientation
+        self._closest_points = pybullet.getClosestPoints
+        self._base_velocity = pybullet.getBaseVelocity
+        self._base_pose = pybullet.getBasePositionAndOrientation
+        # Any body in the world lies within the grid's diagonal of the chassis (plus a margin).
+        c = world.cell_size_m
+        self._reach_m = math.hypot((world.width + 2) * c, (world.height + 2) * c)
+        self.bodies: list[int] = []
+        for spec in self.specs:
+            shape = spec.shape
+            if shape.kind == "cylinder":
+                collision = client.createCollisionShape(
+                    pybullet.GEOM_CYLINDER, radius=shape.radius_m, height=shape.height_m
+                )
+            else:
+                collision = client.createCollisionShape(
+                    pybullet.GEOM_BOX, halfExtents=list(shape.half_extents_m)
+                )
+            body = client.createMultiBody(
+                baseMass=0.0, baseCollisionShapeIndex=collision, basePosition=PARKED_M
+            )
+            client.changeDynamics(body, -1, lateralFriction=config.obstacle_friction)
+            client.setCollisionFilterGroupMask(body, -1, MOVING_GROUP, MOVING_MASK)
+            self.bodies.append(body)
+        self._index = {body: k for k, body in enumerate(self.bodies)}
+        self._present = [False] * len(self.bodies)
+        self.place(0.0)
+
+    def place(self, t_s: float) -> None:
+        """Every body where it is at sim time ``t_s``, or parked. No velocity is given them: pybullet
+        moves a massless body that has one by ``v dt`` within the step, so it would stand a step
+        ahead of ``pose_at(t)`` when the contacts and the clearance are measured; still, it is a
+        wall that moves, and pushes the robot out of its way by the solver's penetration rule."""
+        client_id = self._client_id
+        for k, (spec, body) in enumerate(zip(self.specs, self.bodies)):
+            present = spec.present_at(t_s)
+            self._present[k] = present
+            if present:
+                pose = spec.pose_at(t_s)
+                half = 0.5 * spec.shape.height_m
+                self._reset_pose(
+                    body,
+                    [pose.x_m, pose.y_m, half],
+                    [0.0, 0.0, math.sin(0.5 * pose.yaw_rad), math.cos(0.5 * pose.yaw_rad)],
+                    physicsClientId=client_id,
+                )
+            else:
+                parked = [PARKED_M[0] - 1.0 * k, PARKED_M[1], PARKED_M[2]]
+                self._reset_pose(body, parked, [0.0, 0.0, 0.0, 1.0], physicsClientId=client_id)
+
+    def hit(self, robot_body: int, points, t_s: float) -> MovingHit | None:
+        """The first of ``points`` (pybullet contact or closest points of the chassis) that
+        touches or enters a moving body, as a :class:`MovingHit` at ``t_s``; None if none does."""
+        index = self._index
+        for point in points:
+            if point[2] in index and point[8] <= 0.0:
+                return MovingHit(t_s, index[point[2]], self._approach_mps(robot_body, point))
+        return None
+
+    def _approach_mps(self, robot_body: int, point) -> float:
+        # The chassis' velocity at the contact point (v + omega x r) against the normal on the
+        # body, which points from the body to the robot.
+        (vx, vy, vz), (wx, wy, wz) = self._base_velocity(robot_body, physicsClientId=self._client_id)
+        (px, py, pz), _ = self._base_pose(robot_body, physicsClientId=self._client_id)
+        rx, ry, rz = point[5][0] - px, point[5][1] - py, point[5][2] - pz
+        ux, uy, uz = vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, vz + wx * ry - wy * rx
+        nx, ny, nz = point[7]
+        return -(ux * nx + uy * ny + uz * nz)
+
+    def closest(self, robot_body: int) -> tuple[float, list]:
+        """(distance from the chassis to the nearest present body, negative when they
+        interpenetrate, or inf if none is present; the closest points found, for :meth:`hit`)."""
+        best, found = math.inf, []
+        for body, present in zip(self.bodies, self._present):
+            if not present:
+                continue
+            for point in self._closest_points(
+                robot_body, body, self._reach_m, linkIndexA=-1, physicsClientId=self._client_id
+            ):
+                found.append(point)
+                if point[8] < best:
+                    best = point[8]
+        return float(best), found
+
+
 @dataclass
 class Scene:
     """The built scene: the client, the floor, the static obstacle bodies, and every rectangle.
@@ -125,6 +251,8 @@ class Scene:
     #: where its centre stands; the clearance query measures the chassis against these.
     box_shapes: list[int]
     box_centres_m: np.ndarray
+    #: The world's moving and unknown bodies; None for a static world (nothing is made for it).
+    moving: MovingBodies | None = None
     index: FootprintIndex = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -431,6 +559,8 @@ def build_scene(client: BulletClient, world: World, config: SimConfig, visual_sh
         footprints_m=all_footprints,
         box_shapes=box_shapes,
         box_centres_m=centres,
+        # Made last, so that a static world's scene is the one it always was, body for body.
+        moving=None if world.dynamics.empty else MovingBodies(client, world, config),
     )
 
 

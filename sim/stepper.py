@@ -7,12 +7,13 @@ physics check see the same robot.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from iqlsim.sim.bullet import pybullet
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.robot import Robot, RobotState
-from iqlsim.sim.scene import Scene, build_scene, lease_client, release_client
+from iqlsim.sim.scene import MovingHit, Scene, build_scene, lease_client, release_client
 from iqlsim.worlds import World
 
 
@@ -29,6 +30,13 @@ class Measurement(NamedTuple):
     clearance_m: float
     #: Whether the robot touched an obstacle or wall at any physics step within the control step.
     in_contact: bool
+    #: The same two for the world's moving and unknown bodies (sim.scene.MovingBodies), apart
+    #: from the walls: inf and False in a world without them.
+    clearance_moving_m: float = math.inf
+    in_contact_moving: bool = False
+    #: The first contact with a moving body within the control step (its time, which body, who
+    #: moved into whom), or None.
+    moving_hit: MovingHit | None = None
 
 
 class Stepper:
@@ -53,6 +61,10 @@ class Stepper:
         self.robot = Robot(self.client, self.config, x_m, y_m, yaw_rad, visual_shapes=False)
         self._chassis_contacts = self.scene.chassis_contacts(self.robot.body)
         self._steps = 0
+        if self.scene.moving is not None:
+            # The bodies stand at their t = 0 poses (build_scene placed them) before any step.
+            hit = self.scene.moving.hit(self.robot.body, self._chassis_contacts(), 0.0)
+            return self._measure(0.0, 0.0, self.scene.touching_obstacle(self.robot.body), hit)
         return self._measure(0.0, 0.0, in_contact=self.scene.touching_obstacle(self.robot.body))
 
     def step(self, torque_left_nm: float, torque_right_nm: float) -> Measurement:
@@ -74,6 +86,8 @@ class Stepper:
         client_id, body, joints = robot.client_id, robot.body, robot.wheel_joints
         contacts = self._chassis_contacts
         forces = [left, right]
+        if self.scene.moving is not None:
+            return self._step_with_moving(left, right)
         for _ in range(self.config.control_decimation):
             # Torque for this physics step only: pybullet clears TORQUE_CONTROL after each step.
             set_motors(body, joints, torque_control, forces=forces, physicsClientId=client_id)
@@ -86,9 +100,56 @@ class Stepper:
         self._steps += 1
         return self._measure(left, right, in_contact=touched)
 
-    def _measure(self, left: float, right: float, in_contact: bool) -> Measurement:
+    def _step_with_moving(self, left: float, right: float) -> Measurement:
+        """:meth:`step` in a world with moving bodies: before each physics step every body is
+        placed where it is at that step's end (the sim clock: physics step n ends at
+        ``n / physics_hz``), and after it the chassis' contacts with them are looked at too,
+        apart from the static ones."""
+        robot, scene, moving = self.robot, self.scene, self.scene.moving
+        client_id, body, joints = robot.client_id, robot.body, robot.wheel_joints
+        contacts, hz = self._chassis_contacts, self.config.physics_hz
+        decimation = self.config.control_decimation
+        forces = [left, right]
+        touched, hit = False, None
+        first = self._steps * decimation
+        for i in range(1, decimation + 1):
+            t_s = (first + i) / hz
+            moving.place(t_s)
+            pybullet.setJointMotorControlArray(
+                body, joints, pybullet.TORQUE_CONTROL, forces=forces, physicsClientId=client_id
+            )
+            pybullet.stepSimulation(client_id)
+            points = contacts()
+            if points:
+                if not touched:
+                    touched = scene.touching_obstacle(body)
+                if hit is None:
+                    hit = moving.hit(body, points, t_s)
+        self._steps += 1
+        return self._measure(left, right, touched, hit)
+
+    def _measure(
+        self, left: float, right: float, in_contact: bool, hit: MovingHit | None = None
+    ) -> Measurement:
         state = self.robot.state()
         clearance = self.scene.clearance_m(self.robot.body, state.x_m, state.y_m, self._reach_m)
+        moving = self.scene.moving
+        if moving is not None:
+            time_s = self._steps * self.config.control_dt_s
+            clearance_moving, points = moving.closest(self.robot.body)
+            if hit is None and clearance_moving <= 0.0:  # overlapping without a contact point
+                hit = moving.hit(self.robot.body, points, time_s)
+            return Measurement(
+                time_s,
+                state,
+                left,
+                right,
+                clearance,
+                in_contact or clearance <= 0.0,
+                clearance_moving,
+                hit is not None,
+                hit,
+            )
         return Measurement(
             self._steps * self.config.control_dt_s,
             state,

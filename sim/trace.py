@@ -28,11 +28,18 @@ TRACE_COLUMNS = (
     "torque_right",
     "clearance",
 )
+#: The column ``trace.csv`` adds, after ``clearance``, for a world with moving or unknown bodies
+#: (worlds/dynamics.py): the clearance to the nearest of them present (``inf`` while none is).
+MOVING_COLUMNS = ("clearance_moving",)
 
 
 @dataclass(frozen=True, eq=False)
 class Trace:
-    """Arrays of equal length, one entry per row; ``in_contact`` is not a CSV column."""
+    """Arrays of equal length, one entry per row; ``in_contact`` is not a CSV column.
+
+    ``clearance_moving`` and ``in_contact_moving`` are the moving bodies' (None in a world
+    without them); ``moving_hits`` the first contact with one at each collision's onset
+    (sim.scene.MovingHit), not per row."""
 
     t: np.ndarray
     x: np.ndarray
@@ -46,9 +53,16 @@ class Trace:
     torque_right: np.ndarray
     clearance: np.ndarray
     in_contact: np.ndarray
+    clearance_moving: np.ndarray | None = None
+    in_contact_moving: np.ndarray | None = None
+    moving_hits: tuple = ()
 
     def __post_init__(self):
-        lengths = {name: len(getattr(self, name)) for name in (f.name for f in fields(self))}
+        lengths = {
+            name: len(getattr(self, name))
+            for name in (f.name for f in fields(self))
+            if name != "moving_hits" and getattr(self, name) is not None
+        }
         if len(set(lengths.values())) != 1:
             raise ValueError(f"trace columns differ in length: {lengths}")
 
@@ -67,6 +81,11 @@ class Trace:
         return TraceRecorder(expected_rows)
 
     @property
+    def columns(self) -> tuple[str, ...]:
+        """Its CSV columns: TRACE_COLUMNS, and MOVING_COLUMNS in a world with moving bodies."""
+        return TRACE_COLUMNS + (MOVING_COLUMNS if self.clearance_moving is not None else ())
+
+    @property
     def xy(self) -> np.ndarray:
         return np.column_stack([self.x, self.y])
 
@@ -75,18 +94,15 @@ class Trace:
         Positions and headings are in ``frame`` (worlds/frames.py; default: the grid's
         corner), named in a last column, ``frame_id``."""
         frame = frame or Frame(GRID)
-        columns = {name: getattr(self, name) for name in TRACE_COLUMNS}
+        names = self.columns
+        columns = {name: getattr(self, name) for name in names}
         xy = frame.points_out(np.column_stack([self.x, self.y]))
         columns["x"], columns["y"], columns["yaw"] = xy[:, 0], xy[:, 1], frame.yaw_out(self.yaw)
-        table = np.column_stack([columns[name] for name in TRACE_COLUMNS])
+        table = np.column_stack([columns[name] for name in names])
         buffer = io.StringIO()
         np.savetxt(buffer, table, fmt="%.10g", delimiter=",")
         rows = buffer.getvalue().splitlines()
-        return (
-            ",".join((*TRACE_COLUMNS, "frame_id"))
-            + "\n"
-            + "".join(f"{row},{frame.frame_id}\n" for row in rows)
-        )
+        return ",".join((*names, "frame_id")) + "\n" + "".join(f"{row},{frame.frame_id}\n" for row in rows)
 
 
 class TraceRecorder:
