@@ -244,6 +244,7 @@ class MovingCollision:
     kind: str
     fault: str
     approach_mps: float
+    body_speed_mps: float
 
     def to_dict(self) -> dict:
         return {
@@ -252,6 +253,7 @@ class MovingCollision:
             "kind": self.kind,
             "fault": self.fault,
             "approach_mps": self.approach_mps,
+            "body_speed_mps": self.body_speed_mps,
         }
 
 
@@ -286,6 +288,7 @@ def moving_metrics(trace: Trace, margin_m: float, bodies) -> MovingMetrics:
             kind=bodies[hit.body].kind,
             fault=hit.fault,
             approach_mps=float(hit.approach_mps),
+            body_speed_mps=float(hit.body_speed_mps),
         )
         for hit in trace.moving_hits
     )

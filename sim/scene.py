@@ -115,8 +115,8 @@ def merge_cells(obstacles: np.ndarray) -> list[tuple[int, int, int, int]]:
     return sorted(rectangles, key=lambda r: (r[1], r[0]))
 
 
-#: A moving body's contact is the robot's fault when the chassis, at the contact point, moves
-#: towards the body faster than this (m/s); else the body's (it walked into the robot).
+#: Speeds along the contact normal above this (m/s) count as moving into the other: see
+#: :attr:`MovingHit.fault`.
 FAULT_SPEED_MPS = 0.05
 
 
@@ -129,11 +129,18 @@ class MovingHit(NamedTuple):
     #: The chassis' velocity at the contact point along the normal, towards the body (m/s):
     #: positive when the robot moves into it.
     approach_mps: float
+    #: The body's own speed (m/s; 0 for a standing body).
+    body_speed_mps: float
 
     @property
     def fault(self) -> str:
-        """``robot`` if the robot moved into the body beyond ``FAULT_SPEED_MPS``, else ``body``."""
-        return "robot" if self.approach_mps > FAULT_SPEED_MPS else "body"
+        """``robot`` if the chassis moved into the body at the contact point faster than
+        ``FAULT_SPEED_MPS``; else ``body`` if the body was moving (faster than that, any way: a
+        walker into a standing or retreating robot, or sweeping past and clipping it); else
+        ``robot`` (a standing body is never at fault, even touched by a turning robot's side)."""
+        if self.approach_mps > FAULT_SPEED_MPS:
+            return "robot"
+        return "body" if self.body_speed_mps > FAULT_SPEED_MPS else "robot"
 
 
 class MovingBodies:
@@ -203,7 +210,11 @@ class MovingBodies:
         index = self._index
         for point in points:
             if point[2] in index and point[8] <= 0.0:
-                return MovingHit(t_s, index[point[2]], self._approach_mps(robot_body, point))
+                k = index[point[2]]
+                pose = self.specs[k].pose_at(t_s)
+                return MovingHit(
+                    t_s, k, self._approach_mps(robot_body, point), math.hypot(pose.vx_m_s, pose.vy_m_s)
+                )
         return None
 
     def _approach_mps(self, robot_body: int, point) -> float:

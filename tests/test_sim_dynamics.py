@@ -75,7 +75,7 @@ def test_a_standing_box_on_the_path_is_a_moving_collision_and_the_robots_fault(p
     assert figures["collisions_moving_robot_fault"] == 1 and figures["collisions_moving_body_fault"] == 0
     (collision,) = figures["moving_collisions"]
     assert collision["body"] == "crate" and collision["kind"] == "unknown" and collision["fault"] == "robot"
-    assert collision["approach_mps"] > FAULT_SPEED_MPS
+    assert collision["approach_mps"] > FAULT_SPEED_MPS and collision["body_speed_mps"] == 0.0
     assert figures["min_clearance_moving_m"] <= 0.0
     if policy == "stop":  # the static rule: the run ends at the contact
         assert figures["failure"] == "collision"
@@ -96,14 +96,24 @@ def test_a_body_catching_the_robot_from_behind_is_the_bodys_fault():
     assert figures["failure"] == "collision" and figures["collisions"] == 0
     (collision,) = figures["moving_collisions"]
     assert collision["body"] == "cart" and collision["kind"] == "moving" and collision["fault"] == "body"
-    assert collision["approach_mps"] < 0.0
+    assert collision["approach_mps"] < 0.0 and collision["body_speed_mps"] == pytest.approx(0.6, abs=0.01)
     assert figures["collisions_moving_body_fault"] == 1 and figures["collisions_moving_robot_fault"] == 0
 
 
-def test_the_fault_rule():
-    assert MovingHit(0.0, 0, FAULT_SPEED_MPS * 2).fault == "robot"
-    assert MovingHit(0.0, 0, FAULT_SPEED_MPS).fault == "body"
-    assert MovingHit(0.0, 0, -1.0).fault == "body"
+@pytest.mark.parametrize(
+    "robot_mps, body_mps, fault",
+    [
+        (0.2, 0.0, "robot"),  # into a standing body
+        (0.0, 0.0, "robot"),  # a standing body touched by a turning robot is never at fault
+        (0.0, FAULT_SPEED_MPS, "robot"),  # nor one that barely moves
+        (0.0, 1.0, "body"),  # a walker into a standing robot, or clipping it as it passes
+        (-0.2, 0.6, "body"),  # caught from behind
+        (0.2, 1.0, "robot"),  # both coming at each other: the robot could have stopped
+        (FAULT_SPEED_MPS, 1.0, "body"),  # the threshold: not moving into it
+    ],
+)
+def test_the_fault_rule(robot_mps, body_mps, fault):
+    assert MovingHit(0.0, 0, robot_mps, body_mps).fault == fault
 
 
 def test_the_clearance_to_the_person_is_the_distance_between_the_two_cylinders():
