@@ -38,7 +38,7 @@ import numpy as np
 
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.errors import SimError
-from iqlsim.sim.trace import TRACE_COLUMNS
+from iqlsim.sim.trace import MOVING_COLUMNS, TRACE_COLUMNS
 from iqlsim.worlds.cspace import inflate
 from iqlsim.worlds.frames import Frame
 from iqlsim.worlds.world import World
@@ -124,23 +124,29 @@ def parse_trace_csv(text: str, source: str) -> TraceRows:
     is a :class:`SimError` naming the file and line."""
     lines = text.splitlines()
     header = ",".join((*TRACE_COLUMNS, "frame_id"))
+    # A world with moving bodies adds their clearance before frame_id (sim.trace.MOVING_COLUMNS):
+    # read past, not bagged (inf while no body is present).
+    moving = ",".join((*TRACE_COLUMNS, *MOVING_COLUMNS, "frame_id"))
     fix = "give the trace.csv that 'iqlsim simulate' or 'iqlsim run' wrote"
-    if not lines or lines[0] != header:
+    if not lines or lines[0] not in (header, moving):
         raise SimError(f"{source}:1: not a trace.csv: the header is not {header!r} ({fix})")
     if len(lines) < 2:
         raise SimError(f"{source}: a trace.csv with no rows ({fix})")
     width = len(TRACE_COLUMNS)
+    extra = len(MOVING_COLUMNS) if lines[0] == moving else 0
     table = np.empty((len(lines) - 1, width))
     frame_ids = set()
     for number, line in enumerate(lines[1:], start=2):
         cells = line.split(",")
-        if len(cells) != width + 1:
-            raise SimError(f"{source}:{number}: {len(cells)} values, not {width + 1} ({fix})")
+        if len(cells) != width + extra + 1:
+            raise SimError(f"{source}:{number}: {len(cells)} values, not {width + extra + 1} ({fix})")
         try:
             table[number - 2] = [float(cell) for cell in cells[:width]]
+            if any(math.isnan(float(cell)) for cell in cells[width : width + extra]):
+                raise ValueError
         except ValueError:
             raise SimError(f"{source}:{number}: a value that is not a number ({fix})") from None
-        frame_ids.add(cells[width])
+        frame_ids.add(cells[-1])
     if not np.isfinite(table).all():
         row = int(np.argwhere(~np.isfinite(table))[0][0]) + 2
         raise SimError(f"{source}:{row}: a value that is not finite ({fix})")

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from iqlsim.cli import main
+from iqlsim.worlds import resolve_world
 from iqlsim.worlds.dynamics import (
     BOX,
     CYLINDER,
@@ -495,9 +496,31 @@ def test_the_schema_refuses_what_the_loader_refuses(entry):
 
 
 @pytest.mark.physics
-def test_driving_a_world_with_moving_obstacles_says_they_are_not_simulated_yet(tmp_path, capsys):
-    for world, says in (("two_walls_crossing", True), ("two_walls", False)):
+def test_a_world_with_moving_obstacles_is_driven_with_them_and_bagged(tmp_path, capsys):
+    # Every kind of body is simulated now (sim.scene.MovingBodies): no notice that the robot
+    # drives the static map; the trace has their clearance, and the bag reads past it.
+    pytest.importorskip("rosbags")
+    for world in ("two_walls_crossing", "two_walls"):
         out = tmp_path / world
-        assert main(["run", "--world", world, "--algo", "shortest", "--quiet", "--out", str(out)]) == 0
-        err = capsys.readouterr().err
-        assert ("the simulator does not place or move them yet" in err) == says, err
+        args = ["run", "--world", world, "--algo", "shortest", "--robot", "burger", "--quiet", "--bag"]
+        assert main([*args, "--out", str(out)]) == 0
+        captured = capsys.readouterr()
+        err = captured.err
+        assert "does not place or move" not in err and "error" not in err, err
+        assert ("; moving bodies: min clearance" in captured.out) == (world == "two_walls_crossing"), (
+            captured.out
+        )
+        header = (out / "trace.csv").read_text().splitlines()[0]
+        assert ("clearance_moving" in header) == (world == "two_walls_crossing"), header
+        assert (out / "bag" / "bag.mcap").is_file()
+
+
+def test_a_body_the_physics_does_not_simulate_is_named_on_stderr(capsys, monkeypatch):
+    import iqlsim.commands.common as common
+
+    world = resolve_world("two_walls_crossing")
+    common.say_static_drive("iqlsim run", world)
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(common, "SIMULATED_BODY_KINDS", frozenset({"unknown"}))
+    common.say_static_drive("iqlsim run", world)
+    assert "1 obstacle the simulator does not place or move yet" in capsys.readouterr().err

@@ -135,18 +135,24 @@ def robot_and_world(args: argparse.Namespace, robot_optional: bool = False) -> t
     return config, sized
 
 
+#: The kinds of ``world.dynamics.bodies`` the physics places and moves (sim.scene.MovingBodies):
+#: every kind worlds/dynamics.py makes today (walkers are ``moving`` bodies).
+SIMULATED_BODY_KINDS = frozenset({"moving", "unknown"})
+
+
 def say_static_drive(command: str, world: World) -> None:
-    """On stderr, that a world's moving and unknown obstacles (worlds/dynamics.py) are not in the
-    physics yet: the robot drives the static map, and its figures say nothing about them."""
+    """On stderr, that some of a world's moving or unknown obstacles (worlds/dynamics.py) are not
+    in the physics: the robot drives without them, and its figures say nothing about them.
+    Silent when the physics simulates them all (every kind it knows today does)."""
     import sys
 
-    if world.dynamics.empty:
+    missing = [body for body in world.dynamics.bodies if body.kind not in SIMULATED_BODY_KINDS]
+    if not missing:
         return
-    count = len(world.dynamics.bodies)
+    count = len(missing)
     print(
-        f"{command}: {world.name} has {count} moving or unknown obstacle{'s' * (count != 1)}; the simulator "
-        "does not place or move them yet, so the robot drives the static map and its figures leave them out "
-        "(docs/worlds.md, 'Moving obstacles')",
+        f"{command}: {world.name} has {count} obstacle{'s' * (count != 1)} the simulator does not place or move "
+        "yet, so the robot drives without them and its figures leave them out (docs/worlds.md, 'Moving obstacles')",
         file=sys.stderr,
     )
 

@@ -253,7 +253,19 @@ def _summary(document: dict, out_dir: Path) -> str:
         f"{document['torque_limit_used']['total']:.0%} of the motor limit, "
         f"{document['time_at_torque_limit_s']:.1f} s at it), energy "
         f"{document['energy_j']['total']:.3f} J, min clearance {document['min_clearance_m']:.3f} m, "
-        f"collisions {document['collisions']} -> {out_dir / 'sim.json'}"
+        f"collisions {document['collisions']}{_moving_summary(document)} -> {out_dir / 'sim.json'}"
+    )
+
+
+def _moving_summary(document: dict) -> str:
+    """The moving bodies' figures for the summary line, '' in a world without them."""
+    if "collisions_moving" not in document:
+        return ""
+    nearest = document.get("min_clearance_moving_m")
+    shown = "none present" if nearest is None else f"min clearance {nearest:.3f} m"
+    return (
+        f"; moving bodies: {shown}, collisions {document['collisions_moving']} "
+        f"({document['collisions_moving_robot_fault']} the robot's fault)"
     )
 
 
