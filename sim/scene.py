@@ -204,23 +204,32 @@ class MovingBodies:
                 parked = [PARKED_M[0] - 1.0 * k, PARKED_M[1], PARKED_M[2]]
                 self._reset_pose(body, parked, [0.0, 0.0, 0.0, 1.0], physicsClientId=client_id)
 
-    def hit(self, robot_body: int, points, t_s: float) -> MovingHit | None:
+    def hit(self, robot_body: int, points, t_s: float, velocity=None) -> MovingHit | None:
         """The first of ``points`` (pybullet contact or closest points of the chassis) that
-        touches or enters a moving body, as a :class:`MovingHit` at ``t_s``; None if none does."""
+        touches or enters a moving body, as a :class:`MovingHit` at ``t_s``; None if none does.
+        ``velocity`` is the chassis' (linear, angular) velocity as it went to meet the body: the
+        last one while nothing touched it (sim.stepper), since by the contact the solver has
+        already stopped the chassis against a body that has no velocity of its own, and the
+        fault would go to whoever was hit. None: the velocity now."""
         index = self._index
         for point in points:
             if point[2] in index and point[8] <= 0.0:
                 k = index[point[2]]
                 pose = self.specs[k].pose_at(t_s)
                 return MovingHit(
-                    t_s, k, self._approach_mps(robot_body, point), math.hypot(pose.vx_m_s, pose.vy_m_s)
+                    t_s,
+                    k,
+                    self._approach_mps(robot_body, point, velocity),
+                    math.hypot(pose.vx_m_s, pose.vy_m_s),
                 )
         return None
 
-    def _approach_mps(self, robot_body: int, point) -> float:
+    def _approach_mps(self, robot_body: int, point, velocity=None) -> float:
         # The chassis' velocity at the contact point (v + omega x r) against the normal on the
         # body, which points from the body to the robot.
-        (vx, vy, vz), (wx, wy, wz) = self._base_velocity(robot_body, physicsClientId=self._client_id)
+        if velocity is None:
+            velocity = self._base_velocity(robot_body, physicsClientId=self._client_id)
+        (vx, vy, vz), (wx, wy, wz) = velocity
         (px, py, pz), _ = self._base_pose(robot_body, physicsClientId=self._client_id)
         rx, ry, rz = point[5][0] - px, point[5][1] - py, point[5][2] - pz
         ux, uy, uz = vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, vz + wx * ry - wy * rx

@@ -16,6 +16,11 @@ from iqlsim.sim.robot import Robot, RobotState
 from iqlsim.sim.scene import MovingHit, Scene, build_scene, lease_client, release_client
 from iqlsim.worlds import World
 
+#: How far from every moving body the chassis must be for its velocity to count as the one it
+#: meets a body with (sim.scene.MovingBodies.hit): pybullet's solver acts from a few
+#: millimetres apart; 5 cm is a few control steps at the robots' speeds.
+FREE_GAP_M = 0.05
+
 
 class Measurement(NamedTuple):
     """The state after a control step, and what the physics saw during it (a named tuple: one
@@ -61,6 +66,7 @@ class Stepper:
         self.robot = Robot(self.client, self.config, x_m, y_m, yaw_rad, visual_shapes=False)
         self._chassis_contacts = self.scene.chassis_contacts(self.robot.body)
         self._steps = 0
+        self._free_velocity = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # at rest at the start
         if self.scene.moving is not None:
             # The bodies stand at their t = 0 poses (build_scene placed them) before any step.
             hit = self.scene.moving.hit(self.robot.body, self._chassis_contacts(), 0.0)
@@ -124,7 +130,7 @@ class Stepper:
                 if not touched:
                     touched = scene.touching_obstacle(body)
                 if hit is None:
-                    hit = moving.hit(body, points, t_s)
+                    hit = moving.hit(body, points, t_s, self._free_velocity)
         self._steps += 1
         return self._measure(left, right, touched, hit)
 
@@ -137,8 +143,16 @@ class Stepper:
         if moving is not None:
             time_s = self._steps * self.config.control_dt_s
             clearance_moving, points = moving.closest(self.robot.body)
+            if clearance_moving > FREE_GAP_M:
+                # How the chassis moves while clear of every body: the fault of a collision is
+                # read from it, since near a body pybullet's solver already holds the chassis
+                # back (a massless body has no velocity to push it with), and the velocity at
+                # the meeting would be the body's own.
+                self._free_velocity = pybullet.getBaseVelocity(
+                    self.robot.body, physicsClientId=self.robot.client_id
+                )
             if hit is None and clearance_moving <= 0.0:  # overlapping without a contact point
-                hit = moving.hit(self.robot.body, points, time_s)
+                hit = moving.hit(self.robot.body, points, time_s, self._free_velocity)
             return Measurement(
                 time_s,
                 state,

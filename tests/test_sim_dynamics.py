@@ -100,6 +100,19 @@ def test_a_body_catching_the_robot_from_behind_is_the_bodys_fault():
     assert figures["collisions_moving_body_fault"] == 1 and figures["collisions_moving_robot_fault"] == 0
 
 
+@pytest.mark.parametrize("speed", [0.06, 0.08, 0.15])
+def test_a_robot_running_into_the_back_of_a_slower_walker_is_at_fault(speed):
+    # The fault is read from how the chassis moved as it went to meet the body: after the
+    # contact's physics step the solver has already stopped it (a massless body has no velocity),
+    # which made the 0.08 m/s case "the body's fault" at -0.003 m/s.
+    world = parse_world(
+        CORRIDOR + f"moving:\n  - {{name: slow, path: [[3, 2], [11, 2]], speed: {speed}, mode: once}}\n"
+    )
+    run = simulate(world, straight(world), BURGER)
+    (collision,) = run.result.to_dict()["moving_collisions"]
+    assert collision["fault"] == "robot" and collision["approach_mps"] > 0.1, collision
+
+
 @pytest.mark.parametrize(
     "robot_mps, body_mps, fault",
     [
