@@ -177,8 +177,9 @@ def simulate_runs(
     """Simulate every run's ``waypoints`` (cells) and return its physics dict, in the order of ``runs``.
 
     ``world_by_name`` maps each run's ``world`` to the loaded :class:`World`. ``jobs`` > 1 uses
-    that many worker processes (``ProcessPoolExecutor``), each run in a fresh physics client, so
-    the results do not depend on ``jobs``; runs with the same path on the same world are driven
+    that many worker processes (``ProcessPoolExecutor``), each run in a physics client reset for
+    it (a leased one is a fresh one's equal: sim.scene.lease_client), so the results do not
+    depend on ``jobs``; runs with the same path on the same world are driven
     once (the physics is deterministic) and given copies of its result. ``progress(done, total)``
     is told each time a distinct path has been driven (``total`` of them). Raises
     :class:`SimError` for a run on an unknown world or a config the robot cannot use.

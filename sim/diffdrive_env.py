@@ -280,7 +280,7 @@ class DiffDriveEnv(gymnasium.Env):
     def _refuse_if_closed(self, call: str) -> None:
         if self._stepper.client is None:
             raise gymnasium.error.ClosedEnvironmentError(
-                f"{call}() on a closed DiffDrive-v0 env: close() disconnected its pybullet client; "
+                f"{call}() on a closed DiffDrive-v0 env: close() gave its pybullet client back; "
                 'make another env (gymnasium.make("iqlsim/DiffDrive-v0", ...)) to drive again'
             )
 

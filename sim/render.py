@@ -554,6 +554,9 @@ def outcome_text(result: dict) -> str:
     collisions counted."""
     collisions = int(result.get("collisions") or 0)
     counted = f"{collisions} collision{'' if collisions == 1 else 's'}"
+    if "collisions_moving" in result:  # a world with moving bodies: those apart (not drawn)
+        moving = int(result.get("collisions_moving") or 0)
+        counted += f" with obstacles, {moving} with moving bodies"
     time_s = result.get("time_s")
     if result.get("reached_goal"):
         return f"reached the goal in {time_s:.1f} s, {counted}"

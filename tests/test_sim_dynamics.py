@@ -167,3 +167,12 @@ def test_a_body_that_never_appears_leaves_the_robots_run_as_it_was():
     figures = b.result.to_dict()
     assert {key: figures[key] for key in a.result.to_dict()} == a.result.to_dict()
     assert figures["min_clearance_moving_m"] is None and figures["collisions_moving"] == 0
+
+
+def test_a_snapshots_caption_counts_the_collisions_with_moving_bodies_apart():
+    from iqlsim.sim.render import outcome_text
+
+    static = {"reached_goal": False, "failure": "collision", "time_s": 14.3, "collisions": 0}
+    assert outcome_text(static) == "did not reach the goal (collision after 14.3 s), 0 collisions"
+    moving = {**static, "collisions_moving": 1}  # the door of two_walls_door: the caption said 0
+    assert outcome_text(moving).endswith("0 collisions with obstacles, 1 with moving bodies")
