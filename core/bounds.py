@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from iqlsim.core.text import shown
@@ -47,6 +47,14 @@ class Bound:
             return f"a whole number from {_number(self.low)} to {_number(self.high)}"
         opening, closing = "(" if self.low_open else "[", ")" if self.high_open else "]"
         return f"in {opening}{_number(self.low)}, {_number(self.high)}{closing}"
+
+    def json_schema(self) -> dict[str, float]:
+        """Its ends as JSON Schema keywords (``minimum`` or ``exclusiveMinimum``, and the same
+        for the maximum), for the schema generators (worlds/schema.py, iqlsim/schemas.py)."""
+        return {
+            "exclusiveMinimum" if self.low_open else "minimum": self.low,
+            "exclusiveMaximum" if self.high_open else "maximum": self.high,
+        }
 
     def contains(self, value: Any) -> bool:
         if not _is_number(value):
@@ -105,6 +113,14 @@ def _number(value: float) -> str:
     if value == int(value) and abs(value) < 1e15:
         return f"{int(value):,}"
     return f"{value:g}"
+
+
+def option(default: Any, help_text: str, bound: Bound | None = None) -> Any:
+    """A config dataclass field: its default, its ``--help`` text and, for a number, its
+    :class:`Bound`, in the metadata that :func:`field_bound`, ``iqlsim.options`` and the schema
+    generators read back."""
+    metadata = {"help": help_text} if bound is None else {"help": help_text, "bound": bound}
+    return field(default=default, metadata=metadata)
 
 
 def field_bound(item) -> Bound | None:

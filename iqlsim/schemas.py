@@ -83,8 +83,7 @@ def range_schema(bound: Bound | None, whole: bool = False) -> dict[str, Any]:
     """A number's JSON Schema: an integer for a whole :class:`Bound` (or ``whole``), its ends."""
     schema: dict[str, Any] = {"type": "integer" if whole or (bound and bound.whole) else "number"}
     if bound is not None:
-        schema["exclusiveMinimum" if bound.low_open else "minimum"] = bound.low
-        schema["exclusiveMaximum" if bound.high_open else "maximum"] = bound.high
+        schema.update(bound.json_schema())
     return schema
 
 

@@ -9,10 +9,11 @@ declares its range here once (``iqlsim.core.bounds.Bound``), which the option, t
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 from iqlsim.core.bounds import Bound, field_bound
+from iqlsim.core.bounds import option as _f
 from iqlsim.worlds.limits import MAX_SIDE_CELLS
 
 ALGORITHMS = ("cql", "sarsa", "nnql", "iql")
@@ -46,11 +47,6 @@ _PER_UNIT = Bound(0.0, MAX_COUNT, "a budget per move or cell, at most the larges
 
 class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names the option and the fix."""
-
-
-def _f(default: Any, help_text: str, bound: Bound | None = None) -> Any:
-    metadata = {"help": help_text} if bound is None else {"help": help_text, "bound": bound}
-    return field(default=default, metadata=metadata)
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 from iqlsim.core.bounds import Bound, field_bound
+from iqlsim.core.bounds import option as _opt
 from iqlsim.sim.errors import SimError
 
 if TYPE_CHECKING:
@@ -28,11 +29,6 @@ FIT = "fit"
 CollisionPolicy = Literal["stop", "continue"]
 ChassisShape = Literal["cylinder", "box"]
 Renderer = Literal["auto", "tiny", "egl"]
-
-
-def _opt(default, help_text: str, bound: Bound | None = None):
-    metadata = {"help": help_text} if bound is None else {"help": help_text, "bound": bound}
-    return field(default=default, metadata=metadata)
 
 
 # The ranges, and why each ends where it does (docs/simulation.md's tables repeat them).

@@ -34,11 +34,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from iqlsim.core.bounds import Bound, field_bound
+from iqlsim.core.bounds import option as _opt
 from iqlsim.sim.errors import SimError
 
 #: pybullet 3.2.7's ``rayTestBatch`` returns no result at all for 16,384 rays or more
@@ -61,11 +62,6 @@ def ray_mask() -> int:
 
 class LidarError(SimError):
     """A LiDAR configuration that cannot be used; the message names the field and the fix."""
-
-
-def _opt(default, help_text: str, bound: Bound | None = None):
-    metadata = {"help": help_text} if bound is None else {"help": help_text, "bound": bound}
-    return field(default=default, metadata=metadata)
 
 
 _MOUNT_WHY = "the bundled robots' sensors sit within 0.3 m of the axle; none this model describes is 10 m off"

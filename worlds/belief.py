@@ -43,11 +43,12 @@ so this module knows nothing of pybullet (the layering rule: ``worlds`` imports 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from iqlsim.core.bounds import Bound, field_bound
+from iqlsim.core.bounds import option as _opt
 from iqlsim.worlds.cspace import inflate
 from iqlsim.worlds.dynamics import NO_DYNAMICS
 from iqlsim.worlds.world import World
@@ -60,10 +61,6 @@ _MIN_PIECE = 1e-12  # a piece of a segment shorter than this (in its parameter) 
 
 class BeliefError(ValueError):
     """A belief option or a scan that cannot be folded in; the message says which and why."""
-
-
-def _opt(default, help_text: str, bound: Bound):
-    return field(default=default, metadata={"help": help_text, "bound": bound})
 
 
 _WEIGHT_WHY = "whole log-odds units; the defaults are 1 to 4"

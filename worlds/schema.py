@@ -80,11 +80,7 @@ BASE_KEYS: dict[str, dict[str, Any]] = {
 
 
 def _bounded(schema: dict[str, Any], bound: Bound | None) -> dict[str, Any]:
-    if bound is None:
-        return schema
-    schema["exclusiveMinimum" if bound.low_open else "minimum"] = bound.low
-    schema["exclusiveMaximum" if bound.high_open else "maximum"] = bound.high
-    return schema
+    return schema if bound is None else {**schema, **bound.json_schema()}
 
 
 def _pair(bound: Bound | None) -> dict[str, Any]:

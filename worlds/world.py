@@ -201,29 +201,28 @@ def _read_world_text(path: str | Path) -> str:
         raise WorldError.single(exc.path, exc.line, exc.col, exc.message, exc.fix) from None
 
 
-def load_world(path: str | Path) -> World:
-    """Read and validate a world file; raises :class:`WorldError` naming the file (for a map of
-    another tool, the command that imports it)."""
+def _load(path: str | Path, parse):
+    """``parse(text, path)`` of the world file at ``path``; a :class:`WorldError` from a map of
+    another tool is replaced by the one naming the command that imports it."""
     text = _read_world_text(path)
     try:
-        return parse_world(text, str(path))
+        return parse(text, str(path))
     except WorldError:
         hint = _map_to_import(path, text)
         if hint is not None:
             raise hint from None
         raise
+
+
+def load_world(path: str | Path) -> World:
+    """Read and validate a world file; raises :class:`WorldError` naming the file (for a map of
+    another tool, the command that imports it)."""
+    return _load(path, parse_world)
 
 
 def load_world_checked(path: str | Path) -> tuple[World, list[Problem]]:
     """Like :func:`load_world`, also returning the warnings of :func:`worlds.check.check_world`."""
-    text = _read_world_text(path)
-    try:
-        return parse_world_checked(text, str(path))
-    except WorldError:
-        hint = _map_to_import(path, text)
-        if hint is not None:
-            raise hint from None
-        raise
+    return _load(path, parse_world_checked)
 
 
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
