@@ -8,6 +8,7 @@ import contextlib
 import functools
 import json
 import os
+import re
 import signal
 import sqlite3
 import subprocess
@@ -448,6 +449,13 @@ def test_the_report_counts_claims_across_problems(tmp_path):
     text = (tmp_path / "out" / "report.md").read_text()
     assert "| tiny | cell / paper | CQL | 1 | 3/3 (100%)" in text
     assert "## The paper's claims across the set" in text and "/1** held" in text
+    sections = [line for line in text.splitlines() if line.startswith("## ")]
+    assert sections[0] == "## The paper's claims across the set", sections  # the verdicts first
+    claim_rows = [line for line in text.splitlines() if line.startswith("|") and "** held" in line]
+    without = [row for row in claim_rows if not re.search(r"; median [+-]\d+%", row)]
+    # every claim with its median effect, as a share of CQL's mean: not 45-degree turns, of which
+    # CQL's paths on this map have none (a share of 0 is no share)
+    assert len(claim_rows) == 8 and [row.split(" | ")[2] for row in without] == ["more 45° turns"], without
     header = (tmp_path / "out" / "results.csv").read_text().splitlines()[0]
     assert header.startswith("family,problem,scen_optimal_length,world,algo")
 

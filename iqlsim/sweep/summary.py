@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import statistics
 from collections import Counter
 from collections.abc import Sequence
 
@@ -186,12 +187,22 @@ def physics_table(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _tally(verdicts: list[str]) -> str:
+def _tally(verdicts: list[str], effects: list[float] = (), share: bool = False) -> str:
+    """How many problems gave each verdict, then the median effect over the problems where it
+    could be measured (IQL - baseline: as a share of the baseline's mean with ``share``)."""
     counts = Counter(verdicts)
     total = len(verdicts)
     parts = [f"{word} {counts[word]}" for word in VERDICT_ORDER[1:] if counts[word]]
     held = counts["held"]
-    return f"**{held}/{total}** held" + (f" ({', '.join(parts)})" if parts else "")
+    text = f"**{held}/{total}** held" + (f" ({', '.join(parts)})" if parts else "")
+    if effects:
+        middle = statistics.median(effects)
+        text += f"; median {middle:+.0%}" if share else f"; median {middle:+.3g}"
+    return text
+
+
+def _measured(effect: float | None) -> list[float]:
+    return [] if effect is None or not math.isfinite(effect) else [effect]
 
 
 def grid_claims_table(records: list[dict]) -> str:
@@ -216,11 +227,17 @@ def grid_claims_table(records: list[dict]) -> str:
         for claim in PAIRWISE_CLAIMS:
             cells = []
             for baseline in baselines:
-                verdicts = [
-                    block.tests[(claim.key, baseline)].word if baseline in block.baselines else "untestable"
-                    for block in blocks
+                tests = [
+                    block.tests[(claim.key, baseline)] for block in blocks if baseline in block.baselines
                 ]
-                cells.append(_tally(verdicts))
+                verdicts = [t.word for t in tests] + ["untestable"] * (len(blocks) - len(tests))
+                shares = [  # IQL - baseline as a share of the baseline's mean, problem by problem
+                    share
+                    for t in tests
+                    if t.verdict.difference is not None and t.mean_baseline
+                    for share in _measured(t.verdict.difference.mean / abs(t.mean_baseline))
+                ]
+                cells.append(_tally(verdicts, shares, share=True))
             lines.append("| " + " | ".join([family, f"{state} / {protocol}", claim.label, *cells]) + " |")
     return "\n".join(lines)
 
@@ -239,6 +256,7 @@ def physical_claims_table(records: list[dict]) -> str:
         problems = _by_problem(mine)
         for robot in robots:
             verdicts_by_claim: dict[str, list[str]] = {c[1]: [] for c in PHYSICAL_CLAIMS}
+            effects_by_claim: dict[str, list[float]] = {c[1]: [] for c in PHYSICAL_CLAIMS}
             for runs in problems:
                 by_algo: dict[str, list[dict]] = {}
                 for r in runs:
@@ -249,7 +267,9 @@ def physical_claims_table(records: list[dict]) -> str:
                 for _, key, *_ in PHYSICAL_CLAIMS:
                     verdict = verdicts.get((key, "cql"))
                     verdicts_by_claim[key].append("untestable" if verdict is None else verdict.word)
-            cells = [_tally(verdicts_by_claim[c[1]]) for c in PHYSICAL_CLAIMS]
+                    if verdict is not None and verdict.difference is not None:
+                        effects_by_claim[key] += _measured(verdict.difference.mean)
+            cells = [_tally(verdicts_by_claim[c[1]], effects_by_claim[c[1]]) for c in PHYSICAL_CLAIMS]
             lines.append("| " + " | ".join([family, f"{state} / {protocol}", f"`{robot}`", *cells]) + " |")
     return "\n".join(lines)
 
@@ -286,7 +306,8 @@ METHOD = (
     "Each claim is tested per problem, as in Table 1 (one Holm family per problem, state and protocol for the "
     "grid claims, one per problem, state, protocol and robot for the physical ones, each with its least effect "
     "that matters), and the tables count the problems where it held: **k/n** held, then how many gave each "
-    "verdict."
+    "verdict, then the median effect over the problems where it was measured (IQL - baseline: on the grid as "
+    "a share of the baseline's mean, none where that mean is 0; in physics in the claim's units, N m, J or m)."
 )
 
 
@@ -311,9 +332,7 @@ def summary_report(
     if not records:
         parts += ["_No run has finished yet._"]
         return "\n".join(parts) + "\n"
-    parts += ["## Planners, per map", "", planner_table(records), ""]
-    if robots_in(records):
-        parts += ["## Physics, per robot", "", physics_table(records), ""]
+    # The verdicts first, with their effects; then the figures they come from.
     parts += [
         "## The paper's claims across the set",
         "",
@@ -324,6 +343,9 @@ def summary_report(
     ]
     if robots_in(records):
         parts += ["### In physics (IQL against CQL)", "", physical_claims_table(records), ""]
+    parts += ["## Planners, per map", "", planner_table(records), ""]
+    if robots_in(records):
+        parts += ["## Physics, per robot", "", physics_table(records), ""]
     for name in figures:
         parts += [f"![{name}]({name})", ""]
     failed = failures_section(failures)
