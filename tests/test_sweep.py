@@ -238,16 +238,27 @@ def test_a_lost_workers_run_is_retried_elsewhere_and_stored_once(tmp_path, where
     monkeypatch.setattr(engine, "_check_outcome", lambda outcome, ours: None)
     tasks, store = _tasks_and_store(tmp_path)
     runner = functools.partial(sweep_faults.die_once, str(tmp_path), 2)
-    losses: collections.Counter = collections.Counter()
+    stored_at: dict[str, float] = {}  # the scheduler's clock is this machine's: events carry time()
+
+    def on_outcome(task, outcome, attempts):
+        stored_at[task.key] = time.time()
+        store.record(outcome, attempts)
+
+    before, ever = collections.Counter(), collections.Counter()
     if where == "pool":
-        engine.run_in_pool(tasks, _on_outcome(store), 2, runner)
+        engine.run_in_pool(tasks, on_outcome, 2, runner)
     else:
         with engine.dask_client("local", 2) as client:
-            engine.run_on_dask(tasks, _on_outcome(store), client, runner)
-            for _, event in client.get_events("all"):  # the scheduler's own log of the lost workers
-                if event.get("action") == "remove-worker":
-                    losses.update(event.get("processing-tasks", ()))
-                    losses.update(event.get("lost-computed-tasks", ()))
+            engine.run_on_dask(tasks, on_outcome, client, runner)
+            for stamp, event in client.get_events("all"):  # the scheduler's own log of the lost workers
+                if event.get("action") != "remove-worker":
+                    continue
+                for key in (*event.get("processing-tasks", ()), *event.get("lost-computed-tasks", ())):
+                    key = key.removeprefix("iqlsim-run-")
+                    ever[key] += 1
+                    # A result already fetched and stored can still be "lost" before the scheduler
+                    # hears of its release (CI, stop 26): that loss cost the stored run nothing.
+                    before[key] += stamp < stored_at.get(key, float("inf"))
     rows = [(r["label"], r["state"], r["attempts"]) for r in store.rows()]
     killers = {path.name.removeprefix("died-") for path in tmp_path.glob("died-*")}
     assert len(killers) == 2, rows  # cql and iql seed 2 each killed a worker
@@ -255,8 +266,9 @@ def test_a_lost_workers_run_is_retried_elsewhere_and_stored_once(tmp_path, where
     attempts = {row["key"]: row["attempts"] for row in store.rows()}
     assert all(attempts[key] >= 2 for key in killers), rows  # docs/sweeps.md: a lost run counts again
     if where == "dask":  # one more for each worker lost holding it (running it, or next in line)
-        assert losses.total() >= 2
-        assert attempts == {key: 1 + losses[f"iqlsim-run-{key}"] for key in attempts}, (rows, losses)
+        assert ever.total() >= 2
+        for key, count in attempts.items():
+            assert 1 + before[key] <= count <= 1 + ever[key], (key, rows, before, ever)
 
 
 def test_a_dying_scheduler_ends_the_sweep_in_one_line_keeping_what_finished(tmp_path):
