@@ -354,12 +354,14 @@ def train_run_with_q(
     spec: RunSpec,
     tables: KernelTables | None = None,
     progress: Callable[[TrainProgress], None] | None = None,
+    initial_q: np.ndarray | None = None,
 ) -> tuple[TrainResult, np.ndarray]:
     """Train one run in the kernel; its result and final Q-table [n_obs, 8], bit for bit those
     of :func:`planner.train_loop.train_one_with_q`. ``tables`` may be shared by the runs of one
     model and algorithm. ``progress`` is called with a :class:`TrainProgress` at most every
     :data:`PROGRESS_INTERVAL_S` while the run trains, and once when it is done; the result is
-    the same with or without it."""
+    the same with or without it. ``initial_q`` warm-starts the run from another Q-table of the
+    same shape (a replan on a changed map, sim.replan) instead of the algorithm's own."""
     model, config = spec.model, spec.model.config
     algorithm = get_algorithm(spec.algo)
     if tables is None:
@@ -371,7 +373,9 @@ def train_run_with_q(
     n_starts = config.max_episodes if config.exploring_starts == 0.0 else START_CHUNK_EPISODES
     starts = episode_starts.draw(n_starts)
 
-    q = tables.initial_q.copy()
+    if initial_q is not None and initial_q.shape != tables.initial_q.shape:
+        raise ValueError(f"a warm start needs a Q-table of shape {tables.initial_q.shape}, got {initial_q.shape}")
+    q = (tables.initial_q if initial_q is None else _c(initial_q, np.float64)).copy()
     updates = np.zeros(q.shape, dtype=np.int64)
     carry = kernel.new_carry()
     stream_row = np.array([row_hi, row_lo])

@@ -105,6 +105,8 @@ class PDFollower:
         self.reset()
 
     def reset(self) -> None:
+        #: The share of the top speed the robot may drive at (1; a safety layer lowers it).
+        self.speed_scale = 1.0
         self._previous_target: tuple[float, float] | None = None
         self._previous_heading_error = 0.0
         self._previous_distance_error = 0.0
@@ -129,7 +131,12 @@ class PDFollower:
         # Run at every control step: ``clip`` and ``wrap_angle`` are written out (the same
         # operations in the same order, so the same doubles), and the gains read once.
         cfg, dt = self.config, self.dt_s
-        acceptance_m, max_speed, max_omega = cfg.acceptance_radius_m, cfg.max_speed_mps, cfg.max_omega_radps
+        # A safety layer (sim.replan) may hold the forward speed below the top speed: 0 stops.
+        acceptance_m, max_speed, max_omega = (
+            cfg.acceptance_radius_m,
+            cfg.max_speed_mps * self.speed_scale,
+            cfg.max_omega_radps,
+        )
         dx, dy = target_x_m - x_m, target_y_m - y_m
         distance_m = math.hypot(dx, dy)
         approaching = target_is_goal and distance_m <= acceptance_m
@@ -169,7 +176,7 @@ class PDFollower:
         left, right = wheel_speeds_from_twist(v, omega, cfg.wheel_radius_m, cfg.track_width_m)
         # The wheels cannot spin faster than the top speed allows; scaling both keeps the
         # curvature, so the robot slows down along the same arc instead of leaving it.
-        wheel_limit = max_speed / cfg.wheel_radius_m
+        wheel_limit = cfg.max_speed_mps / cfg.wheel_radius_m
         fastest = max(abs(left), abs(right))
         if fastest > wheel_limit:
             scale = wheel_limit / fastest

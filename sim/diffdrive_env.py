@@ -377,6 +377,35 @@ class DiffDriveEnv(gymnasium.Env):
             truncated, failure = True, "timeout"
         return measurement, new_contact, terminated, truncated, failure, at_end and failure is None
 
+    def replace_path(self, waypoints_m) -> None:
+        """Drive ``waypoints_m`` ((N, 2) metres, frame ``grid``) from here on: a replan
+        (:mod:`sim.replan`), whose first waypoint is the centre of the cell it was made from. The
+        robot heads for the first of the others it has not reached or passed, as at a reset, so
+        the PD follower turns to the new path from where it is, without going back to that
+        centre; the path left and the stuck detector start again from the new path. The time
+        limit stays the first plan's (docs/replanning.md)."""
+        points = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
+        if len(points) < 2 or not np.isfinite(points).all():
+            raise ValueError(f"a new path needs at least two finite waypoints, got {len(points)}")
+        self.waypoints_m = points
+        self.plan_reaches_goal = path_ends_at_goal(self.world, points)
+        self._suffix_m = suffix_lengths_m(points)
+        self._waypoint_rows = [tuple(row) for row in points.tolist()]
+        self._suffix_rows = self._suffix_m.tolist()
+        self._last_index = len(points) - 1
+        measurement = self.last_measurement
+        state = measurement.state
+        self._index = advance_waypoint(
+            1, state.x_m, state.y_m, self._waypoint_rows, self.config.acceptance_radius_m
+        )
+        self._path_left = self._best_path_left = self._left(measurement)
+        self._best_time_s = measurement.time_s
+
+    @property
+    def path_ahead(self) -> list[tuple[float, float]]:
+        """The waypoints still to drive (metres, frame ``grid``): the target and those after it."""
+        return self._waypoint_rows[self._index :]
+
     @property
     def target(self) -> tuple[float, float, bool]:
         """The waypoint to head for (x, y in metres, frame ``grid``) and whether it is the last:

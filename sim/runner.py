@@ -29,6 +29,7 @@ from iqlsim.sim.diffdrive_env import DiffDriveEnv
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.metrics import trace_metrics
 from iqlsim.sim.path_file import MAX_POSES
+from iqlsim.sim.replan import Sensing
 from iqlsim.sim.result import SimResult
 from iqlsim.sim.stepper import Measurement
 from iqlsim.sim.trace import MOVING_COLUMNS, TRACE_COLUMNS, Trace
@@ -48,6 +49,8 @@ class SimRun:
     result: SimResult
     trace: Trace
     waypoints_m: np.ndarray
+    #: The LiDAR, belief and replans of a run with sensing (sim.replan.Sensing), else None.
+    sensing: Sensing | None = None
 
 
 #: PDPolicy's float32 action, packed and unpacked: the same rounding as numpy's astype(np.float32)
@@ -116,6 +119,7 @@ def simulate(
     waypoints_m: np.ndarray,
     config: SimConfig,
     on_time: Callable[[float], None] | None = None,
+    sensing: Sensing | None = None,
 ) -> SimRun:
     """Drive ``waypoints_m`` ((N, 2) metres, world frame, start to goal) in ``world``.
 
@@ -125,7 +129,9 @@ def simulate(
     still going after ``config.wall_clock_limit_s`` of real time ends as ``wall_clock`` (the one
     outcome that depends on the machine's speed, and only for a run that long).
     ``on_time(seconds)`` is told the simulated time every :data:`CLOCK_EVERY_STEPS` control
-    steps (for progress; it changes nothing).
+    steps (for progress; it changes nothing). ``sensing`` puts a LiDAR on the robot, with its
+    belief, safety layer and replanner (:class:`sim.replan.Sensing`, used for this run only): it
+    scans after the control steps it is due at, and may stop the robot or give it a new path.
     """
     points = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
     if len(points) < 2:
@@ -145,6 +151,9 @@ def simulate(
         # is the env's bit for bit (tests/test_sim_speedups.py drives both).
         env.reset()
         measurement = env.last_measurement
+        if sensing is not None:
+            sensing.attach(env)
+            sensing.step(env, follower, measurement)  # it looks before it drives
         with_moving = not world.dynamics.empty
         row = _row_moving if with_moving else _row
         # The moving bodies' contact flags, and the first hit of each run of contact steps.
@@ -188,6 +197,8 @@ def simulate(
                 contacts_moving.append(measurement.in_contact_moving)
             if terminated or truncated:
                 break
+            if sensing is not None:
+                sensing.step(env, follower, measurement)
             if step % CLOCK_EVERY_STEPS == 0:
                 if time.monotonic() > deadline:
                     failure = "wall_clock"
@@ -216,4 +227,4 @@ def simulate(
             trace, points, config.near_obstacle_margin_m, config.motor_torque_limit_nm, world.dynamics.bodies
         ),
     )
-    return SimRun(result=result, trace=trace, waypoints_m=points)
+    return SimRun(result=result, trace=trace, waypoints_m=points, sensing=sensing)

@@ -37,6 +37,7 @@ DYNAMIC_BUNDLED = (
     "mixed_obstacles_walkers",
     "two_walls_crossing",
     "two_walls_door",
+    "two_walls_person",
 )
 TWO_WALLS = (ROOT / "worlds" / "two_walls.yaml").read_text()
 """two_walls: start [4, 9], goal [16, 10], walls in columns 8 and 11 from y = 5 to 13."""

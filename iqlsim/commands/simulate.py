@@ -40,6 +40,10 @@ OUTPUT_FILES = (
     "clearance.svg",
 )
 VIDEO_FILE = "video.mp4"
+#: A run with sensing (``run --replan none|replan``) also writes these: every scan's ranges
+#: (scans.npy: a row a scan, its time then its ranges) and the replans' planning wall times
+#: (timing.json: the one output that depends on the machine, kept out of sim.json).
+SENSING_FILES = ("scans.npy", "timing.json")
 EXIT_ROBOT_FAILED = 3
 """Exit code of ``simulate`` and ``run`` when the robot did not reach the goal (a collision or
 the time limit); the outputs are written all the same. ``--allow-failure`` exits 0 instead."""
@@ -132,6 +136,9 @@ def register(subparsers) -> None:
     add_world_scale_option(run)
     add_plan_options(run)
     add_options(run, SimConfig)
+    from iqlsim.sim.replan import ReplanConfig
+
+    add_options(run, ReplanConfig)
     run.set_defaults(func=run_plan_and_simulate)
 
 
@@ -144,10 +151,13 @@ def simulate_to_dir(
     command: str = "iqlsim simulate",
     quiet: bool = False,
     bag: bool = False,
+    sensing=None,
 ) -> dict:
     """Run the physics on a checked plan and write every output to ``out_dir``; returns sim.json's
     dict. Progress (the simulated seconds driven, the video's frames) goes to stderr unless
-    ``quiet``: a bar on a terminal, a line every few seconds otherwise."""
+    ``quiet``: a bar on a terminal, a line every few seconds otherwise. ``sensing`` (a
+    :class:`sim.replan.Sensing`) puts the LiDAR, belief and replanner in the run: sim.json gains
+    its ``sensing`` object and the :data:`SENSING_FILES` are written too."""
     from iqlsim.io import (
         check_outputs,
         dumps_json,
@@ -164,14 +174,16 @@ def simulate_to_dir(
     from iqlsim.worlds.world import portable_source
 
     check_outputs(
-        out_dir, (*OUTPUT_FILES, *((VIDEO_FILE,) if video else ()))
+        out_dir, (*OUTPUT_FILES, *((VIDEO_FILE,) if video else ()), *(SENSING_FILES if sensing else ()))
     )  # before the work, not after it
     if bag:
         from iqlsim.commands.bag import check_run_bag
 
         check_run_bag(out_dir)
     with CountProgress(command, "driving in pybullet", None, "s simulated", quiet) as driving:
-        run = simulate(world, plan.waypoints_m, config, on_time=lambda seconds: driving.set(int(seconds)))
+        run = simulate(
+            world, plan.waypoints_m, config, on_time=lambda seconds: driving.set(int(seconds)), sensing=sensing
+        )
     frame = world_frame(world)  # what the outputs' coordinates are measured in
     document = {
         **run.result.to_dict(),
@@ -182,6 +194,8 @@ def simulate_to_dir(
     }
     if isinstance(plan, DrivenPath):  # a path is metres: the cells it drove on (--cell-size) are not in it
         document["path"]["cell_size_m"] = world.cell_size_m
+    if sensing is not None:
+        document["sensing"] = sensing.document()
     # Everything is made in memory first: a failure while rendering writes nothing.
     caption = snapshot_caption(world, plan, config, document)
     images = snapshots(world, config, plan.waypoints_m, run.trace, caption)
@@ -191,6 +205,8 @@ def simulate_to_dir(
         "snapshot_top.png": encode_png(images["top"]),
         "snapshot_perspective.png": encode_png(images["perspective"]),
     }
+    if sensing is not None:
+        encoded.update(sensing_files(sensing))
     figures = {
         "torque.png": torque_figure(run.trace, config, caption[:2]),  # the world, the planner, the robot
         "clearance.png": clearance_figure(run.trace, config, caption[:2]),
@@ -213,6 +229,29 @@ def simulate_to_dir(
 
         settle_run_bag(out_dir, bag, command)  # no old storage left in bag/, or a word on an old bag
     return document
+
+
+def sensing_files(sensing) -> dict[str, bytes]:
+    """scans.npy and timing.json of a run with sensing (:data:`SENSING_FILES`)."""
+    import io
+
+    import numpy as np
+
+    from iqlsim.io import dumps_json
+
+    beams = sensing.lidar_config.beams
+    table = np.empty((len(sensing.scan_times), 1 + beams))
+    if len(table):
+        table[:, 0] = sensing.scan_times
+        table[:, 1:] = np.vstack(sensing.scan_ranges)
+    buffer = io.BytesIO()
+    np.save(buffer, table, allow_pickle=False)
+    timing = {
+        "what": "each replan's planning wall time on this machine (ms), in sim.json's sensing.replans order "
+        "for those that planned; the one output of a run that depends on the machine",
+        "replan_wall_ms": sensing.wall_ms,
+    }
+    return {"scans.npy": buffer.getvalue(), "timing.json": dumps_json(timing).encode("utf-8")}
 
 
 def snapshot_caption(world: World, plan: Plan | DrivenPath, config: SimConfig, document: dict) -> list[str]:
@@ -369,10 +408,20 @@ def run_plan_and_simulate(args: argparse.Namespace) -> int:
     config, world = robot_and_world(args)
     config.check_world(world)
     planner_config = planner_config_from_args(args)
+    replan_config = _replan_config(args)
     check_out_dir(args.out)
     # A pipe or a folder at any output is refused now: a late refusal would leave a new plan
     # beside the old run's sim.json.
-    check_outputs(args.out, ("plan.png", "plan.json", *OUTPUT_FILES, *((VIDEO_FILE,) if args.video else ())))
+    check_outputs(
+        args.out,
+        (
+            "plan.png",
+            "plan.json",
+            *OUTPUT_FILES,
+            *((VIDEO_FILE,) if args.video else ()),
+            *(SENSING_FILES if replan_config.sensing else ()),
+        ),
+    )
     if args.bag:  # before the training, not after it
         from iqlsim.commands.bag import check_run_bag
 
@@ -383,7 +432,38 @@ def run_plan_and_simulate(args: argparse.Namespace) -> int:
     print(describe(record))
     check_plan_found(record)  # nothing to drive: exit 4, plan.json written and marked
     plan = read_plan(args.out / "plan.json", world)
-    document = simulate_to_dir(world, plan, config, args.out, args.video, "iqlsim run", args.quiet, args.bag)
+    sensing = None
+    if replan_config.sensing:
+        sensing = _sensing(world, config, replan_config, args, planner_config, plan)
+    document = simulate_to_dir(
+        world, plan, config, args.out, args.video, "iqlsim run", args.quiet, args.bag, sensing=sensing
+    )
     print(_summary(document, args.out))
     warn_unconverged("iqlsim run", record)
     return _exit_code(document, args)
+
+
+def _replan_config(args: argparse.Namespace):
+    from iqlsim.options import from_args
+    from iqlsim.sim.replan import ReplanConfig, ReplanError
+
+    try:
+        return from_args(ReplanConfig, args).validate()
+    except ReplanError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _sensing(world, config, replan_config, args, planner_config, plan):
+    """The run's :class:`sim.replan.Sensing`; with ``--replan replan`` its planner, holding the
+    first plan: a learner trains it again, as plan.json was made, to keep its Q-table (the same
+    path, checked)."""
+    from iqlsim.sim.fit import robot_world
+    from iqlsim.sim.replan import Sensing, online_planner
+
+    planner = None
+    if replan_config.replan == "replan":
+        planner = online_planner(args.algo, args.seed, planner_config, replan_config.replan_episodes)
+        first = planner.plan(robot_world(world, config))
+        if tuple(map(tuple, plan.waypoints)) != tuple(first.cells or ()):
+            raise RuntimeError(f"the replanner's first plan differs from plan.json's ({args.algo}, seed {args.seed})")
+    return Sensing(world, config, replan_config, planner)

@@ -1,0 +1,180 @@
+"""Online replanning (sim.replan): the done-means of issue 23 on the bundled dynamic worlds, the
+replanner's parts, and the command line."""
+
+from __future__ import annotations
+
+import functools
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from iqlsim.planner.config import PlannerConfig
+from iqlsim.planner.plan import plan
+from iqlsim.sim.fit import robot_world
+from iqlsim.sim.replan import ReplanConfig, ReplanError, Sensing, cells_ahead, online_planner
+from iqlsim.sim.robots import resolve_robot
+from iqlsim.sim.runner import simulate
+from iqlsim.worlds import resolve_world
+
+BURGER = resolve_robot("burger").config()
+
+
+@functools.lru_cache(maxsize=None)
+def _first_plan(world_name: str, algo: str):
+    world = resolve_world(world_name)
+    planner = online_planner(algo, 0, PlannerConfig(), ReplanConfig().replan_episodes)
+    return planner, planner.plan(robot_world(world, BURGER)).cells
+
+
+def _drive(world_name: str, algo: str, mode: str, safety: str = "off"):
+    world = resolve_world(world_name)
+    _, cells = _first_plan(world_name, algo)
+    # A fresh planner each run (a learner's table changes as it replans), its first plan the same.
+    planner = online_planner(algo, 0, PlannerConfig(), ReplanConfig().replan_episodes)
+    assert planner.plan(robot_world(world, BURGER)).cells == cells
+    waypoints = np.array([world.cell_centre_m(x, y) for x, y in cells])
+    sensing = Sensing(world, BURGER, ReplanConfig(replan=mode, safety=safety), planner)
+    run = simulate(world, waypoints, BURGER, sensing=sensing)
+    return run, run.result.to_dict(), sensing.document()
+
+
+@pytest.mark.parametrize("algo", ["shortest", "cql", "iql"])
+def test_a_person_in_the_way_is_hit_without_replanning(algo):
+    """two_walls_person: the person crosses the open ground above the walls and stops in the way
+    round them. Driving the first plan, sensing but never replanning, the Burger runs into them."""
+    _, result, sensing = _drive("two_walls_person", algo, "none")
+    assert not result["reached_goal"] and result["failure"] == "collision"
+    assert result["collisions_moving"] == 1 and result["collisions_moving_robot_fault"] == 1
+    assert result["collisions"] == 0  # no wall: the person
+    assert sensing["triggers"] and not sensing["replans"]  # it saw the way close, and drove on
+
+
+@pytest.mark.parametrize("algo", ["shortest", "cql", "iql"])
+def test_a_person_in_the_way_is_planned_round_with_replanning(algo):
+    _, result, sensing = _drive("two_walls_person", algo, "replan")
+    assert result["reached_goal"] and result["failure"] is None
+    assert result["collisions"] == 0 and result["collisions_moving"] == 0
+    assert result["min_clearance_moving_m"] > 0.2
+    replanned = [r for r in sensing["replans"] if r["outcome"] == "replanned"]
+    assert replanned and all(r["moved_m"] > 0 for r in replanned)
+    assert all(10.0 <= r["t_s"] <= 30.0 for r in replanned)  # after the person set off
+
+
+def test_the_safety_layer_stops_short_of_the_person_and_says_so():
+    """Without replanning but with the safety layer, the robot stops in time: no collision, a
+    recorded stop, and a run that ends stuck (the person stays), not one that reached the goal."""
+    _, result, sensing = _drive("two_walls_person", "shortest", "none", safety="stop")
+    assert result["collisions_moving"] == 0 and result["collisions"] == 0
+    assert result["failure"] == "stuck" and not result["reached_goal"]
+    assert len(sensing["stops"]) == 1 and sensing["stops"][0]["until_s"] is None
+    assert 0.0 < result["min_clearance_moving_m"] <= BURGER.footprint_radius_m + 0.15
+
+
+@pytest.mark.parametrize("algo", ["shortest", "iql"])
+def test_a_door_that_closes_is_seen_and_planned_round(algo):
+    """two_walls_door: the east door, open in the map, shuts at 8 s. Without replanning the robot
+    drives into it; with replanning the LiDAR sees it and the robot goes round the walls."""
+    _, blind, _ = _drive("two_walls_door", algo, "none")
+    assert blind["failure"] == "collision" and blind["collisions_moving_robot_fault"] == 1
+    _, result, sensing = _drive("two_walls_door", algo, "replan")
+    assert result["reached_goal"] and result["collisions_moving"] == 0 and result["collisions"] == 0
+    first = sensing["replans"][0]
+    assert first["outcome"] == "replanned" and 8.0 <= first["t_s"] < 9.0  # within a few scans
+    assert first["moved_m"] >= 1.0  # round the walls, not through the doorway
+
+
+def test_a_replanned_run_is_the_same_bit_for_bit():
+    one, _, doc_one = _drive("two_walls_person", "iql", "replan")
+    two, _, doc_two = _drive("two_walls_person", "iql", "replan")
+    assert one.trace.to_csv(None) == two.trace.to_csv(None)
+    assert json.dumps(doc_one, sort_keys=True) == json.dumps(doc_two, sort_keys=True)
+
+
+@pytest.mark.parametrize("algo", ["iql", "cql"])
+def test_a_learners_first_plan_is_the_one_iqlsim_plan_makes(algo):
+    world = robot_world(resolve_world("two_walls"), BURGER)
+    _, cells = _first_plan("two_walls", algo)
+    assert cells == plan(world, algo, 0, PlannerConfig()).waypoints
+
+
+def test_a_learner_replans_from_its_own_table():
+    """The warm start: the second plan trains from the first's Q-table (a replan on the same map
+    from it needs no exploration to keep the path), within the replan budget."""
+    world = robot_world(resolve_world("two_walls"), BURGER)
+    planner = online_planner("iql", 0, PlannerConfig(), 50)
+    first = planner.plan(world)
+    table = planner.q.copy()
+    again = planner.plan(world)
+    assert again.episodes == 50 and again.cells == first.cells
+    assert not np.array_equal(planner.q, table)  # it trained
+
+
+def test_the_way_ahead_is_sampled_along_the_path_up_to_the_lookahead():
+    world = resolve_world("two_walls")
+    c = world.cell_size_m
+    ahead = [world.cell_centre_m(5, 5), world.cell_centre_m(9, 5)]
+    cells = cells_ahead(world, *world.cell_centre_m(4, 5), ahead, lookahead_m=3 * c + 1e-9)
+    assert cells == [(5, 5), (6, 5), (7, 5)]  # three cells of driving, from half a cell on
+    assert cells_ahead(world, *world.cell_centre_m(4, 5), ahead, lookahead_m=100.0)[-1] == (9, 5)
+
+
+@pytest.mark.parametrize(
+    "options, words",
+    [
+        ({"lookahead_m": 0.0}, "--lookahead-m 0.0: must be in [0.05, 100]"),
+        ({"replan_episodes": 0}, "--replan-episodes 0: must be a whole number from 1"),
+        ({"lidar": "velodyne"}, "'velodyne': no such sensor"),
+        ({"safety": "stop"}, "--safety needs the LiDAR"),
+        ({"replan": "sometimes"}, "--replan 'sometimes'"),
+    ],
+)
+def test_bad_replan_options_are_refused_in_one_line(options, words):
+    with pytest.raises(ReplanError, match=None) as refused:
+        ReplanConfig(**options).validate()
+    assert words in str(refused.value) and "\n" not in str(refused.value)
+
+
+def _iqlsim(*args, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "iqlsim", *args], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
+
+
+def test_run_replan_writes_the_sensing_record_and_the_scans(tmp_path):
+    out = tmp_path / "run"
+    done = _iqlsim(
+        "run", "--world", "two_walls_door", "--algo", "shortest", "--robot", "burger", "--out", str(out),
+        "--replan", "replan", "--quiet", cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    document = json.loads((out / "sim.json").read_text())
+    sensing = document["sensing"]
+    assert document["reached_goal"] and sensing["replanned"] >= 1
+    scans = np.load(out / "scans.npy")
+    assert scans.shape == (sensing["scans"], 1 + sensing["lidar"]["beams"])
+    assert np.all(np.diff(scans[:, 0]) > 0)  # one row a scan, in time order
+    timing = json.loads((out / "timing.json").read_text())
+    assert len(timing["replan_wall_ms"]) == sum(r["from_cell"] is not None for r in sensing["replans"])
+
+
+def test_a_run_without_replan_writes_nothing_new(tmp_path):
+    out = tmp_path / "run"
+    done = _iqlsim(
+        "run", "--world", "two_walls", "--algo", "shortest", "--robot", "burger", "--out", str(out), "--quiet",
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "sensing" not in json.loads((out / "sim.json").read_text())
+    assert not (out / "scans.npy").exists() and not (out / "timing.json").exists()
+
+
+def test_a_bad_replan_option_on_the_command_line_is_one_line_and_exit_2(tmp_path):
+    done = _iqlsim(
+        "run", "--world", "two_walls", "--algo", "shortest", "--out", str(tmp_path / "x"), "--safety", "stop",
+        cwd=tmp_path,
+    )
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "--safety needs the LiDAR" in done.stderr and not (tmp_path / "x").exists()
