@@ -6,6 +6,12 @@ the same trace as one without. Snapshots use pybullet's CPU TinyRenderer (no dis
 Paths, markers and the robot's heading are drawn over the renders with opencv at the pixels the
 camera matrices project them to; a key below each snapshot says what the marks are (and, from
 above, how long a metre is), and a caption above may say whose run it is and how it ended.
+
+A world's moving and unknown bodies (worlds/dynamics.py) are placed in the pictures' scene at
+the time a picture shows (:class:`Marks`): the run's end in the snapshots, each frame's time in
+the video, with a moving body's trail behind it; a run's replans, later plans and LiDAR returns
+are drawn where the caller gives them. A static world given none of these is drawn as it always
+was, byte for byte.
 """
 
 from __future__ import annotations
@@ -15,7 +21,7 @@ import os
 import pkgutil
 import tempfile
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -35,7 +41,15 @@ from iqlsim.sim.scene import build_scene, connect  # noqa: E402
 from iqlsim.sim.trace import Trace  # noqa: E402
 from iqlsim.worlds import World  # noqa: E402
 from iqlsim.worlds.frames import MAP, world_frame  # noqa: E402
-from iqlsim.worlds.render import FREE_RGB, GOAL_RGB, OBSTACLE_RGB, PATH_RGB, START_RGB  # noqa: E402
+from iqlsim.worlds.render import (  # noqa: E402
+    FREE_RGB,
+    GOAL_RGB,
+    OBSTACLE_RGB,
+    OUTLINE_RGB,
+    PATH_RGB,
+    START_RGB,
+    UNKNOWN_RGB,
+)
 
 DRIVEN_RGB = (240, 130, 20)
 """Orange against the plan's blue: the two paths stay apart where they part, also for readers
@@ -55,6 +69,23 @@ GOAL_RING_FOOTPRINTS = 1.5
 TOP_CAMERA_HEIGHT_M = 60.0
 """The top view looks from far up through a narrow lens: near-orthographic, so obstacle tops
 and bases line up, without TinyRenderer's trouble with true orthographic matrices (blank)."""
+MOVING_BODY_RGB = (0, 140, 120)
+"""A moving body (and, faded, its trail): teal. ``world render``'s orange for it
+(worlds/render.py ``MOVING_RGB``) is the driven path's colour here; an unknown body keeps its
+purple (``UNKNOWN_RGB``)."""
+TRAIL_RGB = (95, 180, 165)
+REPLAN_RGB = (0, 175, 230)
+"""Later plans (dashed, thinner than the first) and the diamonds where the robot replanned: a sky
+blue apart from the first plan's."""
+SCAN_RGB = (225, 0, 190)
+"""A LiDAR scan's returns (dots) and, faint, the rays to them."""
+SCAN_RAY_ALPHA = 0.3
+TRAIL_STEP_S = 0.1
+"""A moving body's trail is its pose sampled at the multiples of this, both ends added."""
+VIDEO_TRAIL_S = 2.0
+"""A video frame shows a moving body's last this many seconds of trail."""
+DASHES_PER_SPAN = 64
+"""A later plan's dash (and gap) is this fraction of the top view's span: some 10 px at 640 px."""
 
 
 @dataclass(frozen=True)
@@ -237,12 +268,15 @@ def _floor_under(camera: Camera, pixel: np.ndarray, fallback: np.ndarray) -> np.
     return np.array([point[0], point[1], 0.0])
 
 
-def _polyline(image, pixels: np.ndarray, visible: np.ndarray, colour, thickness: int) -> None:
-    """Draw the segments whose two ends are both visible (opencv, anti-aliased)."""
+def _polyline(
+    image, pixels: np.ndarray, visible: np.ndarray, colour, thickness: int, drawn: np.ndarray | None = None
+) -> None:
+    """Draw the segments whose two ends are both visible (opencv, anti-aliased); with ``drawn``,
+    segment k (pixels k to k + 1) only where ``drawn[k]`` (a dashed line's dashes)."""
     shift = 4  # sub-pixel precision for smooth lines
     fixed = np.round(pixels * (1 << shift)).astype(np.int64)
     for k in range(len(fixed) - 1):
-        if visible[k] and visible[k + 1]:
+        if visible[k] and visible[k + 1] and (drawn is None or drawn[k]):
             p, q = fixed[k], fixed[k + 1]
             cv2.line(
                 image, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), colour, thickness, cv2.LINE_AA, shift
@@ -323,25 +357,183 @@ def _overlay(
     planned_m: np.ndarray,
     driven_m: np.ndarray,
     pose,
+    marks: Marks | None = None,
+    from_above: bool = False,
 ) -> None:
     """The plan (thick blue), the driven path (thin orange), the start (a green disc), the goal
-    (a red ring wider than the robot) and the robot's heading over a render."""
+    (a red ring wider than the robot) and the robot's heading over a render; with ``marks``,
+    the moving bodies' trails under the paths, the later plans (dashed) over the first, and the
+    replans' diamonds; ``from_above`` (the top view), the bodies' outlines filled over the render
+    too, and the scan's returns."""
     thin = _line_px(camera)
-    for points, colour, thickness in (
-        (planned_m, PATH_RGB, PLANNED_PX * thin),
-        (driven_m, DRIVEN_RGB, DRIVEN_PX * thin),
-    ):
+
+    def floor_path(points, colour, thickness: int) -> None:
         if len(points) < 2:
-            continue
+            return
         pixels, point_depth = camera.project(_on_floor(points))
         _polyline(image, pixels, _visible(camera, depth, pixels, point_depth), colour, thickness)
+
+    if marks is not None:
+        _trails(image, camera, depth, world, marks, thin)
+    floor_path(planned_m, PATH_RGB, PLANNED_PX * thin)
+    if marks is not None:
+        dash_m = (max(world.width, world.height) + 2) * world.cell_size_m / DASHES_PER_SPAN
+        for later in marks.replanned_paths:
+            _dashed(image, camera, depth, later, REPLAN_RGB, DRIVEN_PX * thin, dash_m)
+    floor_path(driven_m, DRIVEN_RGB, DRIVEN_PX * thin)
+    if marks is not None and from_above:
+        _bodies_from_above(image, camera, world, marks)
+        _scan(image, camera, marks, pose, thin)
     pixels, point_depth = camera.project(_on_floor([world.cell_centre_m(*world.start)]))
     if _visible(camera, depth, pixels, point_depth)[0]:
         centre = (int(round(pixels[0, 0])), int(round(pixels[0, 1])))
         cv2.circle(image, centre, 4 * thin, START_RGB, -1, cv2.LINE_AA)
+    if marks is not None and len(marks.replans):
+        pixels, point_depth = camera.project(_on_floor(marks.replans))
+        shown = np.ones(len(pixels), bool) if from_above else _visible(camera, depth, pixels, point_depth)
+        for pixel in pixels[shown]:
+            _diamond(image, pixel, 4 * thin + 1)
     _heading_arrow(image, camera, config, pose)
     # The goal last: a ring wider than the robot, over the robot and its arrow when it stands there.
     _ring(image, camera, depth, world.cell_centre_m(*world.goal), _ring_m(world, config), GOAL_RGB, 2 * thin)
+
+
+@dataclass(frozen=True, eq=False)
+class Marks:
+    """What a picture of a run shows besides the plan, the driven path and the robot.
+
+    ``time_s``: the time the world's moving and unknown bodies are shown at (None: a world
+    without them, or a picture that does not say when it is); a moving body's trail runs from
+    ``trail_from_s`` to then, drawn where the body was present. ``replans`` (K, 2) and each of
+    ``replanned_paths`` (N, 2) are grid-frame metres; ``scan_hits`` (M, 2) too, a scan's returns
+    (the top view only: they lie on surfaces at the sensor's height, which this module does not
+    know)."""
+
+    time_s: float | None = None
+    trail_from_s: float = 0.0
+    replans: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    replanned_paths: tuple[np.ndarray, ...] = ()
+    scan_hits: np.ndarray | None = None
+
+    @classmethod
+    def of(
+        cls,
+        world: World,
+        time_s: float,
+        trail_from_s: float = 0.0,
+        replans: Sequence[tuple[float, float]] = (),
+        replanned_paths: Sequence[np.ndarray] = (),
+        scan_hits: np.ndarray | None = None,
+    ) -> Marks | None:
+        """The marks of a picture of ``world`` at ``time_s``, or None when there are none (a
+        static world given nothing else: its picture stays the one it always was)."""
+        dynamic = not world.dynamics.empty
+        replans = np.asarray(replans, dtype=float).reshape(-1, 2)
+        paths = tuple(np.asarray(path, dtype=float).reshape(-1, 2) for path in replanned_paths)
+        hits = None if scan_hits is None else np.asarray(scan_hits, dtype=float).reshape(-1, 2)
+        if not (dynamic or len(replans) or paths or hits is not None):
+            return None
+        return cls(time_s if dynamic else None, trail_from_s, replans, paths, hits)
+
+    def bodies(self, world: World) -> list:
+        """The bodies present at ``time_s`` (none without a time)."""
+        if self.time_s is None:
+            return []
+        return [body for body in world.dynamics.bodies if body.present_at(self.time_s)]
+
+
+def _sample_times(start_s: float, end_s: float, step_s: float = TRAIL_STEP_S) -> np.ndarray:
+    """``start_s``, the multiples of ``step_s`` strictly between, and ``end_s``: a video's trails
+    are sampled at the same instants from frame to frame, so they do not shimmer."""
+    inner = np.arange(math.floor(start_s / step_s) + 1, math.ceil(end_s / step_s)) * step_s
+    inner = inner[(inner > start_s) & (inner < end_s)]
+    return np.concatenate([[start_s], inner, [end_s]]) if end_s > start_s else np.array([end_s])
+
+
+def _trails(image, camera: Camera, depth, world: World, marks: Marks, thin: int) -> None:
+    """Each moving body's way from ``marks.trail_from_s`` to ``marks.time_s``: a thin faded
+    line on the floor, drawn where the body was present and the floor is in view."""
+    if marks.time_s is None or marks.time_s <= marks.trail_from_s:
+        return
+    times = _sample_times(marks.trail_from_s, marks.time_s)
+    for body in world.dynamics.bodies:
+        if body.kind != "moving":
+            continue
+        poses = [body.pose_at(float(t)) for t in times]
+        present = np.array([body.present_at(float(t)) for t in times])
+        pixels, point_depth = camera.project(_on_floor([(pose.x_m, pose.y_m) for pose in poses]))
+        _polyline(image, pixels, present & _visible(camera, depth, pixels, point_depth), TRAIL_RGB, thin)
+
+
+def _dashed(image, camera: Camera, depth, points_m, colour, thickness: int, dash_m: float) -> None:
+    """A dashed line on the floor through ``points_m``: dashes and gaps ``dash_m`` long along it,
+    drawn where the floor under both ends of a dash's piece is in view."""
+    points = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    if len(points) >= 2:
+        points = points[np.r_[True, np.hypot(*np.diff(points, axis=0).T) > 0]]
+    if len(points) < 2:
+        return
+    along = np.r_[0.0, np.cumsum(np.hypot(*np.diff(points, axis=0).T))]
+    cuts = np.union1d(along, np.arange(0.0, along[-1], dash_m))
+    samples = np.column_stack([np.interp(cuts, along, points[:, 0]), np.interp(cuts, along, points[:, 1])])
+    on = np.floor((cuts[:-1] + cuts[1:]) / 2 / dash_m).astype(np.int64) % 2 == 0
+    pixels, point_depth = camera.project(_on_floor(samples, 0.004))
+    _polyline(image, pixels, _visible(camera, depth, pixels, point_depth), colour, thickness, on)
+
+
+def _fixed_point(pixels: np.ndarray) -> np.ndarray:
+    """Pixels as opencv's 1/16 px fixed point (``shift`` 4), shaped for its polygon calls."""
+    return np.round(np.asarray(pixels, dtype=float) * 16).astype(np.int32).reshape(-1, 1, 2)
+
+
+def _bodies_from_above(image, camera: Camera, world: World, marks: Marks) -> None:
+    """Each body present at ``marks.time_s``, its top outline filled in its colour with a white
+    edge (as ``world render`` draws it), over the render's shaded top: the shape reads clearly."""
+    for body in marks.bodies(world):
+        footprint = body.footprint_at(marks.time_s)
+        outline = footprint.polygon()
+        top = np.column_stack([outline, np.full(len(outline), body.shape.height_m)])
+        pixels, _ = camera.project(top)
+        if not np.all(np.isfinite(pixels)):
+            continue
+        fixed = _fixed_point(pixels)
+        colour = MOVING_BODY_RGB if body.kind == "moving" else UNKNOWN_RGB
+        cv2.fillPoly(image, [fixed], colour, cv2.LINE_AA, 4)
+        cv2.polylines(image, [fixed], True, OUTLINE_RGB, 1, cv2.LINE_AA, 4)
+
+
+def _scan(image, camera: Camera, marks: Marks, pose, thin: int) -> None:
+    """The scan's returns as dots, and faint rays to them from the robot at ``pose``."""
+    hits = marks.scan_hits
+    if hits is None or not len(hits):
+        return
+    pixels, _ = camera.project(_on_floor(hits))
+    origin, _ = camera.project(_on_floor([pose[:2]]))
+    finite = np.all(np.isfinite(pixels), axis=1)
+    rays = image.copy()
+    start = _fixed_point(origin)[0, 0]
+    for end in _fixed_point(pixels[finite]).reshape(-1, 2):
+        cv2.line(
+            rays, (int(start[0]), int(start[1])), (int(end[0]), int(end[1])), SCAN_RGB, 1, cv2.LINE_AA, 4
+        )
+    # Blended in integers where a ray was drawn: the same bytes on every machine.
+    touched = np.any(rays != image, axis=2)
+    weight = round(SCAN_RAY_ALPHA * 256)
+    blended = (
+        rays[touched].astype(np.int32) * weight + image[touched].astype(np.int32) * (256 - weight) + 128
+    ) >> 8
+    image[touched] = blended.astype(np.uint8)
+    radius = thin + 1
+    for centre in _fixed_point(pixels[finite]).reshape(-1, 2):
+        cv2.circle(image, (int(centre[0]), int(centre[1])), radius << 4, SCAN_RGB, -1, cv2.LINE_AA, 4)
+
+
+def _diamond(image, centre_px, radius_px: int, colour=REPLAN_RGB) -> None:
+    """A diamond (a replan's mark) of ``radius_px`` from centre to corner, with a dark edge."""
+    x, y = float(centre_px[0]), float(centre_px[1])
+    corners = _fixed_point([[x, y - radius_px], [x + radius_px, y], [x, y + radius_px], [x - radius_px, y]])
+    cv2.fillPoly(image, [corners], colour, cv2.LINE_AA, 4)
+    cv2.polylines(image, [corners], True, INK_RGB, 1, cv2.LINE_AA, 4)
 
 
 def _grid_lines(image, camera: Camera, world: World, depth: np.ndarray | None = None) -> None:
@@ -448,9 +640,13 @@ def _metres(value_m: float) -> str:
     return f"{value_m:g} m" if value_m >= 1 or value_m == 0 else f"{value_m * 100:g} cm"
 
 
-def _key_band(width_px: int, world: World, config: SimConfig, px_per_m: float | None) -> np.ndarray:
+def _key_band(
+    width_px: int, world: World, config: SimConfig, px_per_m: float | None, marks: Marks | None = None
+) -> np.ndarray:
     """The snapshot's key, on white below it: each mark as it is drawn with what it means, then
-    the grid's cell size and, from above (``px_per_m``), a scale bar in metres."""
+    the grid's cell size and, from above (``px_per_m``), a scale bar in metres. ``marks`` adds
+    the moving and unknown bodies (only those shown), the replans, later plans and scan returns
+    (only when given)."""
     scale = _font_scale(width_px)
     thin = max(1, width_px // 320)
     text_h = cv2.getTextSize("Mg", FONT, scale, 1)[0][1]
@@ -484,6 +680,8 @@ def _key_band(width_px: int, world: World, config: SimConfig, px_per_m: float | 
         (swatch, ring, "goal"),
         (robot_w, robot, "robot where it stopped, arrow: heading"),
     ]
+    if marks is not None:
+        entries += _marks_key(marks, world, swatch, thin, text_h, px_per_m is not None)
     notes = [f"grid: {_metres(world.cell_size_m)} cells"]
     if px_per_m and world_frame(world).frame_id == MAP:
         notes.append("purple lines: map frame x, y in m")
@@ -519,6 +717,48 @@ def _key_band(width_px: int, world: World, config: SimConfig, px_per_m: float | 
             text_x = x + glyph_w + (10 if glyph_w else 0)
             cv2.putText(band, text, (text_x, y + text_h // 2), FONT, scale, INK_RGB, 1, cv2.LINE_AA)
     return band
+
+
+def _marks_key(
+    marks: Marks, world: World, swatch: int, thin: int, text_h: int, from_above: bool
+) -> list[tuple[int, object, str]]:
+    """The key's entries for ``marks`` (:func:`_key_band`'s glyph width, drawing, text)."""
+    entries: list[tuple[int, object, str]] = []
+    kinds = {body.kind for body in marks.bodies(world)}
+    radius = max(5, text_h // 2 + 2)
+    if "moving" in kinds:
+
+        def moving(band, x, y):
+            cv2.line(band, (x, y), (x + swatch, y), TRAIL_RGB, thin, cv2.LINE_AA)
+            cv2.circle(band, (x + swatch, y), radius, MOVING_BODY_RGB, -1, cv2.LINE_AA)
+
+        entries.append((swatch + radius, moving, "moving body at the end, line: its way there"))
+    if "unknown" in kinds:
+
+        def unknown(band, x, y):
+            cv2.rectangle(band, (x, y - radius), (x + 2 * radius, y + radius), UNKNOWN_RGB, -1)
+
+        entries.append((2 * radius, unknown, "obstacle not in the planner's map"))
+    if marks.replanned_paths:
+
+        def dashed(band, x, y):
+            dash = max(3, swatch // 5)
+            for start in range(x, x + swatch, 2 * dash):
+                end = min(start + dash, x + swatch)
+                cv2.line(band, (start, y), (end, y), REPLAN_RGB, DRIVEN_PX * thin, cv2.LINE_AA)
+
+        many = len(marks.replanned_paths) > 1
+        entries.append((swatch, dashed, "later plans" if many else "later plan"))
+    if len(marks.replans):
+        entries.append((2 * radius, lambda band, x, y: _diamond(band, (x + radius, y), radius), "replan"))
+    if from_above and marks.scan_hits is not None and len(marks.scan_hits):
+
+        def dots(band, x, y):
+            for k in range(3):
+                cv2.circle(band, (x + radius + k * 2 * radius, y), thin + 1, SCAN_RGB, -1, cv2.LINE_AA)
+
+        entries.append((6 * radius, dots, "last LiDAR scan's returns"))
+    return entries
 
 
 def wrap_text(text: str, width_px: int, scale: float) -> list[str]:
@@ -589,51 +829,80 @@ def choose_renderer(client, requested: str) -> int:
 
 
 class SnapshotStudio:
-    """A scene rebuilt for pictures, with the robot placed where a trace says it was."""
+    """A scene rebuilt for pictures, with the robot placed where a trace says it was and the
+    world's moving and unknown bodies (coloured as the key says) where they were then."""
 
     def __init__(self, world: World, config: SimConfig):
         self.world = world
         self.config = config
         self.client = connect()
         self.renderer = choose_renderer(self.client, config.renderer)
-        build_scene(self.client, world, config)
+        # The scene's bodies are sim.scene.MovingBodies', as the run's physics has them (a
+        # collision shape each, which the renderers draw white): coloured here for the pictures.
+        self.moving = build_scene(self.client, world, config).moving
+        if self.moving is not None:
+            for spec, body in zip(self.moving.specs, self.moving.bodies, strict=True):
+                rgb = MOVING_BODY_RGB if spec.kind == "moving" else UNKNOWN_RGB
+                self.client.changeVisualShape(body, -1, rgbaColor=[*(c / 255 for c in rgb), 1.0])
         start = world.cell_centre_m(*world.start)
         self.robot = Robot(self.client, config, start[0], start[1], 0.0)
 
-    def top(self, planned_m, driven_m, pose, width_px: int | None = None, key: bool = False) -> np.ndarray:
-        """Straight down (:func:`top_camera`), with the marks of :func:`_overlay`; with ``key``,
-        the key and a scale bar in metres below."""
+    def _place(self, pose, marks: Marks | None) -> None:
         self.robot.place(*pose)
+        if self.moving is not None:  # where the scene put them (t = 0) without a time
+            self.moving.place(0.0 if marks is None or marks.time_s is None else marks.time_s)
+
+    def top(
+        self,
+        planned_m,
+        driven_m,
+        pose,
+        width_px: int | None = None,
+        key: bool = False,
+        marks: Marks | None = None,
+    ) -> np.ndarray:
+        """Straight down (:func:`top_camera`), with the marks of :func:`_overlay` (and
+        ``marks``'); with ``key``, the key and a scale bar in metres below."""
+        self._place(pose, marks)
         camera = top_camera(self.client, self.world, width_px or self.config.snapshot_px)
         image, depth = camera.render(self.client, self.renderer)
         _grid_lines(image, camera, self.world)
         _map_axes(image, camera, self.world)
-        _overlay(image, camera, depth, self.world, self.config, planned_m, driven_m, pose)
+        _overlay(image, camera, depth, self.world, self.config, planned_m, driven_m, pose, marks, True)
         if not key:
             return image
         ends, _ = camera.project([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
         px_per_m = float(ends[1, 0] - ends[0, 0])
-        return np.concatenate([image, _key_band(camera.width_px, self.world, self.config, px_per_m)])
+        return np.concatenate([image, _key_band(camera.width_px, self.world, self.config, px_per_m, marks)])
 
     def perspective(
-        self, planned_m, driven_m, pose, width_px: int | None = None, key: bool = False
+        self,
+        planned_m,
+        driven_m,
+        pose,
+        width_px: int | None = None,
+        key: bool = False,
+        marks: Marks | None = None,
     ) -> np.ndarray:
-        """From behind the robot, framing the plan and the driven path
-        (:func:`perspective_camera`); with ``key``, the key below."""
-        self.robot.place(*pose)
+        """From behind the robot, framing the plan, the driven path and any later plans
+        (:func:`perspective_camera`), with ``marks`` but the scan; with ``key``, the key below."""
+        self._place(pose, marks)
         goal, ring = self.world.cell_centre_m(*self.world.goal), _ring_m(self.world, self.config)
-        marks = [[goal[0] + dx, goal[1] + dy] for dx, dy in ((ring, 0), (-ring, 0), (0, ring), (0, -ring))]
-        marks.append(self.world.cell_centre_m(*self.world.start))
-        framed = np.vstack([np.asarray(p, dtype=float).reshape(-1, 2) for p in (planned_m, driven_m, marks)])
+        points = [[goal[0] + dx, goal[1] + dy] for dx, dy in ((ring, 0), (-ring, 0), (0, ring), (0, -ring))]
+        points.append(self.world.cell_centre_m(*self.world.start))
+        later = () if marks is None else marks.replanned_paths
+        framed = np.vstack(
+            [np.asarray(p, dtype=float).reshape(-1, 2) for p in (planned_m, driven_m, points, *later)]
+        )
         camera = perspective_camera(
             self.client, self.config, pose, width_px or self.config.snapshot_px, framed
         )
         image, depth = camera.render(self.client, self.renderer)
         _grid_lines(image, camera, self.world, depth)
-        _overlay(image, camera, depth, self.world, self.config, planned_m, driven_m, pose)
+        _overlay(image, camera, depth, self.world, self.config, planned_m, driven_m, pose, marks)
         if not key:
             return image
-        return np.concatenate([image, _key_band(camera.width_px, self.world, self.config, None)])
+        return np.concatenate([image, _key_band(camera.width_px, self.world, self.config, None, marks)])
 
     def close(self) -> None:
         with silenced_c_output():  # the EGL plugin reports its OpenGL context going away
@@ -654,19 +923,47 @@ def top_down_snapshot(world: World, config: SimConfig, planned_m, driven_m, pose
 
 
 def snapshots(
-    world: World, config: SimConfig, planned_m: np.ndarray, trace: Trace, caption: Sequence[str] = ()
+    world: World,
+    config: SimConfig,
+    planned_m: np.ndarray,
+    trace: Trace,
+    caption: Sequence[str] = (),
+    *,
+    replans: Sequence[tuple[float, float]] = (),
+    replanned_paths: Sequence[np.ndarray] = (),
+    scan_hits: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """``{"top": ..., "perspective": ...}`` RGB images of the robot where the run ended, each
-    with its key below and ``caption`` (lines: whose run, how it ended) above."""
+    with its key below and ``caption`` (lines: whose run, how it ended) above.
+
+    The world's moving and unknown bodies are shown where they were at the run's end (the
+    trace's last time), each moving one with its trail over the whole run. ``replans``: where
+    the robot replanned ((x, y) metres, grid frame; diamonds); ``replanned_paths``: each later
+    plan's waypoints ((N, 2) metres; dashed); ``scan_hits``: the last LiDAR scan's returns
+    ((M, 2) metres; dots, with faint rays from the robot, on the top view only). The defaults
+    draw none of them: a static world's snapshots are the ones they always were."""
+    marks = Marks.of(world, float(trace.t[-1]), 0.0, replans, replanned_paths, scan_hits)
     studio = SnapshotStudio(world, config)
     try:
         pose = final_pose(trace)
-        return {
-            "top": with_caption(studio.top(planned_m, trace.xy, pose, key=True), caption),
-            "perspective": with_caption(studio.perspective(planned_m, trace.xy, pose, key=True), caption),
-        }
+        top = studio.top(planned_m, trace.xy, pose, key=True, marks=marks)
+        perspective = studio.perspective(planned_m, trace.xy, pose, key=True, marks=marks)
+        return {"top": with_caption(top, caption), "perspective": with_caption(perspective, caption)}
     finally:
         studio.close()
+
+
+def _first_passes(trace: Trace, points_m: np.ndarray) -> np.ndarray:
+    """For each point in turn, the trace row where the robot came nearest to it, at or after the
+    previous point's row (the first such row among equals): when a replan ``(x, y)``, or a
+    later plan starting there, is shown in the video. A replan is made where the robot stands,
+    so its row is the row of its time (the first, if the robot stood still there)."""
+    rows = np.zeros(len(points_m), dtype=np.int64)
+    after = 0
+    for k, (x, y) in enumerate(np.asarray(points_m, dtype=float).reshape(-1, 2)):
+        distance = np.hypot(trace.x[after:] - x, trace.y[after:] - y)
+        after = rows[k] = after + int(np.argmin(distance))
+    return rows
 
 
 def encode_video(
@@ -675,9 +972,20 @@ def encode_video(
     planned_m: np.ndarray,
     trace: Trace,
     on_frames: Callable[[int, int], None] | None = None,
+    *,
+    replans: Sequence[tuple[float, float]] = (),
+    replanned_paths: Sequence[np.ndarray] = (),
+    scan_hits_at: Callable[[float], np.ndarray | None] | None = None,
 ) -> bytes:
     """An MP4 of the run seen from above, ``video_fps`` frames per simulated second, as bytes;
     ``on_frames(done, total)`` is told after each frame (for progress).
+
+    A frame shows the trace's row at or just after its time, and the world's moving and unknown
+    bodies at that row's time, a moving one with its last ``VIDEO_TRAIL_S`` of trail. The
+    ``replans`` and ``replanned_paths`` (as :func:`snapshots` takes them) are shown from the row
+    where the robot was nearest each (:func:`_first_passes`: a replan's position, a later plan's
+    first waypoint); ``scan_hits_at(t)`` gives the returns of the latest scan at or before the
+    row's time ``t`` (None: none). The defaults draw none of them, as :func:`snapshots`.
 
     H.264 (yuv420p, the form browsers and GitHub play) through the ffmpeg binary that the
     imageio-ffmpeg wheel ships, single-threaded and bit-exact so the same run gives the same
@@ -688,6 +996,23 @@ def encode_video(
 
     frame_times = np.arange(0.0, float(trace.t[-1]) + 1e-9, 1.0 / config.video_fps)
     rows = np.minimum(np.searchsorted(trace.t, frame_times), len(trace) - 1)
+    replans = np.asarray(replans, dtype=float).reshape(-1, 2)
+    replanned_paths = [np.asarray(path, dtype=float).reshape(-1, 2) for path in replanned_paths]
+    replan_rows = _first_passes(trace, replans)
+    starts = iter(_first_passes(trace, np.array([path[0] for path in replanned_paths if len(path)])))
+    path_from = [next(starts) if len(path) else len(trace) for path in replanned_paths]
+
+    def marks_at(row: int) -> Marks | None:
+        t = float(trace.t[row])
+        return Marks.of(
+            world,
+            t,
+            max(0.0, t - VIDEO_TRAIL_S),
+            replans[replan_rows <= row],
+            [path for path, first in zip(replanned_paths, path_from, strict=True) if first <= row],
+            None if scan_hits_at is None else scan_hits_at(t),
+        )
+
     studio = SnapshotStudio(world, config)
     writer = None
     try:
@@ -699,6 +1024,7 @@ def encode_video(
                     trace.xy[: row + 1],
                     (trace.x[row], trace.y[row], trace.yaw[row]),
                     config.video_px,
+                    marks=marks_at(row),
                 )
                 # yuv420p needs even sides: pad the last row or column with its neighbour
                 height, width = frame.shape[0] + frame.shape[0] % 2, frame.shape[1] + frame.shape[1] % 2

@@ -16,6 +16,10 @@ blocked, the free neighbour nearest the robot) on the belief:
   its own stop rule, its seed and its protocol; the first plan is its ordinary training, the
   same as ``iqlsim plan`` makes.
 
+When a replan gives no path (or the robot's cell and its neighbours, or the goal, are blocked),
+the robot *holds* where it is (recorded) rather than drive on into what it sees, and tries again
+once ``replan_interval_s`` has passed; it goes on when a replan gives a path or the way clears.
+
 Modes: ``off`` (no sensor: the static pipeline), ``none`` (the sensor and the belief run and
 every trigger is recorded, but the plan never changes: the contrast) and ``replan``. A safety
 layer (``safety stop``) holds the robot still while a return that is not a wall of the map lies
@@ -244,10 +248,12 @@ class Sensing:
         self.replans: list[dict] = []
         self.triggers: list[dict] = []  # what blocked the way, in every mode
         self.stops: list[dict] = []
+        self.holds: list[dict] = []  # the replanner holding the robot: the way closed, no new path
         self.paths: list[np.ndarray] = []  # each new path's waypoints (metres)
         self.wall_ms: list[float] = []  # each replan's planning wall time (machine-dependent)
         self._last_replan_s = -math.inf
         self._stopped_since: float | None = None
+        self._held = False
         self._blocked_before = False
 
     def attach(self, env) -> None:
@@ -283,13 +289,17 @@ class Sensing:
         closed = next((cell for cell in ahead if blocked[cell[1], cell[0]]), None)
         if closed is None:
             self._blocked_before = False
+            self._hold(follower, False, t)
             return
         if not self._blocked_before:
             self.triggers.append({"t_s": t, "x_m": state.x_m, "y_m": state.y_m, "cell": list(closed)})
         self._blocked_before = True
         if self.config.replan != "replan" or t - self._last_replan_s < self.config.replan_interval_s:
             return
-        self._replan(env, snapshot, state, here, closed, t)
+        replanned = self._replan(env, snapshot, state, here, closed, t)
+        # No way round (yet): wait where it is rather than drive into what it sees, and try
+        # again at the next scan the interval allows.
+        self._hold(follower, not replanned, t)
 
     def _safety(self, follower, state, points, directions, t: float) -> None:
         """Stop while a return that is not a wall of the map lies in the forward cone within the
@@ -311,14 +321,25 @@ class Sensing:
                 near = bool((~self.world.obstacles[ys, xs]).any())
         if near and self._stopped_since is None:
             self._stopped_since = t
-            follower.speed_scale = 0.0
             self.stops.append({"t_s": t, "x_m": state.x_m, "y_m": state.y_m, "until_s": None})
         elif not near and self._stopped_since is not None:
             self._stopped_since = None
-            follower.speed_scale = 1.0
             self.stops[-1]["until_s"] = t
+        self._set_speed(follower)
 
-    def _replan(self, env, snapshot, state, here, closed, t: float) -> None:
+    def _hold(self, follower, hold: bool, t: float) -> None:
+        if hold and not self._held:
+            self.holds.append({"t_s": t, "until_s": None})
+        elif not hold and self._held:
+            self.holds[-1]["until_s"] = t
+        self._held = hold
+        self._set_speed(follower)
+
+    def _set_speed(self, follower) -> None:
+        follower.speed_scale = 0.0 if (self._held or self._stopped_since is not None) else 1.0
+
+    def _replan(self, env, snapshot, state, here, closed, t: float) -> bool:
+        """Plan from the robot's cell on the belief; whether it gave the robot a new path."""
         self._last_replan_s = t
         blocked = snapshot.blocked
         goal = self.world.goal
@@ -351,6 +372,7 @@ class Sensing:
                 outcome = "replanned"
         record["outcome"] = outcome
         self.replans.append(record)
+        return outcome == "replanned"
 
     def _start_cell(self, blocked, here, state):
         if not blocked[here[1], here[0]]:
@@ -380,4 +402,5 @@ class Sensing:
             "replans": self.replans,
             "replanned": outcomes.count("replanned"),
             "stops": self.stops,
+            "holds": self.holds,
         }
