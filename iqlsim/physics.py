@@ -11,6 +11,11 @@ results written before there were robots):
 * ``driven_path_m``: the driven path as [x, y] points in metres, every ``PATH_EVERY_ROWS`` control
   steps and the last, for the all-paths figure.
 
+On a world with moving or unknown bodies (``worlds/dynamics.py``) the dict also has sim.json's
+keys for them (``collisions_moving`` and the rest, ``sim.result.MOVING_METRIC_KEYS``), and only
+there: the report reads their presence as "this world has moving bodies" (:func:`has_moving_bodies`)
+and adds their table and claims; a static world's report is what it was.
+
 A run whose plan has fewer than two waypoints has nothing to drive: its physics dict says
 ``reached_goal: false, failure: "no_path"`` with every figure null. A run whose worker process
 kept dying (:mod:`iqlsim.core.workers`: killed twice running alone, out of memory or a crash) says
@@ -70,7 +75,38 @@ PHYSICS_DECIMALS = {
     "mean_clearance_m": 3,
     "time_near_obstacle_s": 2,
     "time_s": 2,
+    "min_clearance_moving_m": 3,
+    "mean_clearance_moving_m": 3,
+    "time_near_moving_s": 2,
+    "collisions_moving_robot_fault": 2,  # a mean count of collisions a run
 }
+
+#: (report label, physics key) of the collisions the moving-body table counts over every run,
+#: the walls' apart from the moving bodies', and these by whose fault (docs/simulation.md,
+#: Moving obstacles: the robot's when it drove into the body faster than 5 cm/s, else the body's
+#: when it moved faster than that).
+MOVING_COUNTS = (
+    ("collisions with walls", "collisions"),
+    ("collisions with moving bodies", "collisions_moving"),
+    ("robot's fault", "collisions_moving_robot_fault"),
+    ("body's fault", "collisions_moving_body_fault"),
+)
+
+#: (report label, physics key) of the figures against the moving bodies, mean ± SD over every
+#: run driven, in report order (sim.json's keys: docs/simulation.md, Moving obstacles).
+MOVING_COLUMNS = (
+    ("min clearance to moving bodies (m)", "min_clearance_moving_m"),
+    ("mean clearance to moving bodies (m)", "mean_clearance_moving_m"),
+    ("time near moving bodies (s)", "time_near_moving_s"),
+)
+
+MOVING_HEADER = (
+    "reached the goal",
+    *(label for label, _ in MOVING_COUNTS),
+    *(label for label, _ in MOVING_COLUMNS),
+    "time to goal (s)",
+)
+"""The moving-body table's columns after the planner (:func:`moving_cells`)."""
 
 #: The paper's physical claims, IQL against each baseline: (label, physics key, per-wheel?, IQL
 #: should be, the least effect that matters, relative to the baseline's mean?). 5% of the
@@ -83,9 +119,23 @@ CLAIMS = (
     ("larger clearance (min)", "min_clearance_m", False, "higher", 0.01, False),
 )
 
+#: The same claims of a world's moving bodies, in the same family, only on a world that has
+#: some (:func:`claims_of`). Judged over every run driven, whether it reached the goal or not
+#: (:func:`claim_values`): under the ``stop`` policy a body met ends the run, so the runs that
+#: reached the goal are those that met none. A centimetre of clearance as for the walls; a tenth
+#: of a collision a run: under ``stop`` a run meets at most one body, so one more run in ten
+#: ending against one.
+MOVING_CLAIMS = (
+    ("larger clearance to moving bodies (min)", "min_clearance_moving_m", False, "higher", 0.01, False),
+    ("fewer moving collisions (robot's fault)", "collisions_moving_robot_fault", False, "lower", 0.1, False),
+)
+_MOVING_CLAIM_KEYS = frozenset(claim[1] for claim in MOVING_CLAIMS)
 
-def _smallest_text(smallest: float, relative: bool) -> str:
-    return f"{smallest:.0%}" if relative else f"{smallest * 100:g} cm"
+
+def _smallest_text(smallest: float, relative: bool, key: str = "") -> str:
+    if relative:
+        return f"{smallest:.0%}"
+    return f"{smallest:g} a run" if key.startswith("collisions") else f"{smallest * 100:g} cm"
 
 
 # -- (a) simulate many runs ---------------------------------------------------------------
@@ -263,20 +313,54 @@ def _reached_values(runs: list[dict], key: str, per_wheel: bool) -> list[float]:
     ]
 
 
+def _driven_values(runs: list[dict], key: str, per_wheel: bool) -> list[float]:
+    """``key`` over every run that was driven (a path to drive, its physics measured), reached
+    the goal or not."""
+    return [
+        v
+        for run in runs
+        if run["physics"].get("time_s") is not None
+        and (v := metric_value(run["physics"], key, per_wheel)) is not None
+    ]
+
+
+def claim_values(runs: list[dict], key: str, per_wheel: bool) -> list[float]:
+    """A physical claim's sample from one planner's runs: the runs whose robot reached the goal
+    (a run stopped short drove less: its torque and energy are not comparable), but every run
+    driven for the moving bodies' claims (:data:`MOVING_CLAIMS`)."""
+    if key in _MOVING_CLAIM_KEYS:
+        return _driven_values(runs, key, per_wheel)
+    return _reached_values(runs, key, per_wheel)
+
+
+def has_moving_bodies(runs) -> bool:
+    """Whether some run (one robot's, :func:`for_robot`) was driven among moving or unknown
+    bodies: sim.json has their keys only for a world with some."""
+    return any("collisions_moving" in (run.get("physics") or {}) for run in runs)
+
+
+def claims_of(by_algo: dict[str, list[dict]]) -> tuple[tuple, ...]:
+    """The physical claims of one block: :data:`CLAIMS`, and :data:`MOVING_CLAIMS` on a world
+    with moving bodies."""
+    dynamic = any(has_moving_bodies(runs) for runs in by_algo.values())
+    return CLAIMS + MOVING_CLAIMS if dynamic else CLAIMS
+
+
 def physics_claims(
     by_algo: dict[str, list[dict]], seed: int = BOOTSTRAP_SEED
 ) -> dict[tuple[str, str], Verdict]:
-    """Every physical claim of IQL against every baseline driven in one block (robot, protocol,
-    world, state), as one Holm family (:func:`iqlsim.stats.judge_family`): (claim key,
-    baseline) -> verdict, over the runs that count whose robot reached the goal."""
+    """Every physical claim (:func:`claims_of`) of IQL against every baseline driven in one
+    block (robot, protocol, world, state), as one Holm family (:func:`iqlsim.stats.judge_family`):
+    (claim key, baseline) -> verdict, over the runs that count (:func:`claim_values`: whose
+    robot reached the goal; every one driven for the moving bodies' claims)."""
     keys, comparisons = [], []
     iql = by_algo.get("iql", [])
-    for _, key, per_wheel, direction, smallest, relative in CLAIMS:
-        a = _reached_values(iql, key, per_wheel)
+    for _, key, per_wheel, direction, smallest, relative in claims_of(by_algo):
+        a = claim_values(iql, key, per_wheel)
         for baseline in BASELINES:
             if baseline not in by_algo:
                 continue
-            b = _reached_values(by_algo[baseline], key, per_wheel)
+            b = claim_values(by_algo[baseline], key, per_wheel)
             effect = smallest * abs(mean_sd(b)[0]) if relative and b else smallest
             keys.append((key, baseline))
             comparisons.append(Comparison(tuple(a), tuple(b), direction, effect) if a and b else None)
@@ -327,14 +411,19 @@ def physics_sections(
 
 
 def _baseline_mean(by_algo: dict[str, list[dict]], baseline: str, key: str, per_wheel: bool) -> float | None:
-    values = _reached_values(by_algo.get(baseline, []), key, per_wheel)
+    values = claim_values(by_algo.get(baseline, []), key, per_wheel)
     return mean_sd(values)[0] if values else None
 
 
-def _claim_cell(verdict: Verdict, key: str, baseline_mean: float | None) -> str:
-    """A physical claim's verdict cell: for torque and energy the share of the baseline's mean."""
-    digits = PHYSICS_DECIMALS[key]
-    return verdict_cell(verdict, digits, None if key == "min_clearance_m" else baseline_mean)
+def _claim_cell(verdict: Verdict | None, claim: tuple, by_algo: dict[str, list[dict]], baseline: str) -> str:
+    """A physical claim's verdict cell: the effect in the claim's units, and for a claim whose
+    least effect is a share (torque, energy) its share of the baseline's mean; ``–`` for a claim
+    the block does not have (a moving bodies' claim on a world without them)."""
+    if verdict is None:
+        return "–"
+    _, key, per_wheel, _, _, relative = claim
+    mean = _baseline_mean(by_algo, baseline, key, per_wheel) if relative else None
+    return verdict_cell(verdict, PHYSICS_DECIMALS[key], mean)
 
 
 PHYSICS_CLAIMS_METHOD = (
@@ -347,6 +436,14 @@ PHYSICS_CLAIMS_METHOD = (
     "run of both drove the same path the difference is exact (*deterministic*)."
 )
 
+MOVING_CLAIMS_METHOD = (
+    "On a world with moving or unknown bodies the family has two claims more, "
+    + " and ".join(f"{c[0]} (at least {_smallest_text(c[4], c[5], c[1])})" for c in MOVING_CLAIMS)
+    + ", judged over every run that counts and was driven, whether it reached the goal or not (a body met "
+    "ends a run under the `stop` policy: the runs that reached the goal are those that met none); the "
+    "clearance over the time a body was present."
+)
+
 
 def claims_by_robot(
     runs: list[dict], protocols: list[str], robots: list[dict], baselines: tuple[str, ...] = ("cql",)
@@ -354,13 +451,17 @@ def claims_by_robot(
     """Markdown: one row per robot, block (world, state, protocol) and baseline of ``baselines``,
     one column per physical claim (:func:`physics_claims`: the family is every baseline driven,
     whichever rows are shown; each robot's own section gives the rest)."""
+    dynamic = any(has_moving_bodies(for_robot(runs, robot["name"])) for robot in robots)
+    claims = CLAIMS + MOVING_CLAIMS if dynamic else CLAIMS
     lines = ["## The paper's physical claims, robot by robot", "", PHYSICS_CLAIMS_METHOD]
+    if dynamic:
+        lines[-1] += " " + MOVING_CLAIMS_METHOD
     if set(baselines) != set(BASELINES):
         shown = ", ".join(algo_label(b) for b in baselines)
         lines[-1] += f" Here IQL against {shown}; each robot's section below gives every baseline."
     lines.append("")
-    lines += ["| robot | cells | world | IQL vs | " + " | ".join(c[0] for c in CLAIMS) + " |"]
-    lines.append("|" + "---|" * (4 + len(CLAIMS)))
+    lines += ["| robot | cells | world | IQL vs | " + " | ".join(c[0] for c in claims) + " |"]
+    lines.append("|" + "---|" * (4 + len(claims)))
     for robot in robots:
         mine = for_robot(runs, robot["name"])
         for protocol in protocols:
@@ -380,11 +481,8 @@ def claims_by_robot(
                         place,
                     ]
                     row.append(algo_label(baseline))
-                    for _, key, per_wheel, *_ in CLAIMS:
-                        verdict = verdicts[(key, baseline)]
-                        row.append(
-                            _claim_cell(verdict, key, _baseline_mean(by_algo, baseline, key, per_wheel))
-                        )
+                    for claim in claims:
+                        row.append(_claim_cell(verdicts.get((claim[1], baseline)), claim, by_algo, baseline))
                     lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
@@ -402,6 +500,11 @@ def physics_report_section(
     only if the interval excludes 0 in the claimed direction. ``paths`` (each with ``label``,
     ``world`` and one ``physics`` dict) add a row per path from another planner to its world's
     tables, driven once (a path is not learned: there is nothing to average).
+
+    A world with moving bodies (:func:`has_moving_bodies`) gets a second table, theirs
+    (:func:`moving_section`), and their claims beside the others (:data:`MOVING_CLAIMS`); its
+    first table's collisions are then said to be the walls'. Where some run's physics counts
+    ``replans`` (an integer), the first table sums them over every run, as the collisions.
     """
     robot = robot or {"name": "default", "title": "default"}
     heading = f"## Physics check (pybullet), robot {markdown_text(robot['name'], code=True)}" + (
@@ -430,8 +533,13 @@ def physics_report_section(
         cells = robot.get("cell_size_m", {}).get(world)
         at = "" if cells is None else f", {cells:g} m cells"
         lines += ["", f"### {world} ({state} states{at})", ""]
+        group = [run for algo_runs in by_algo.values() for run in algo_runs]
+        theirs = [p for p in paths if p["world"] == world]
+        dynamic = has_moving_bodies(group)
+        replans = _has_replans([*group, *theirs])
         means = [label for label, key, _ in PHYSICS_COLUMNS if key != "collisions"]
-        header = ["planner", "reached", *means, "collisions (all runs)"]
+        header = ["planner", "reached", *means, f"collisions{' with walls' * dynamic} (all runs)"]
+        header += ["replans (all runs)"] * replans
         lines.append("| " + " | ".join(header) + " |")
         lines.append("|" + "---|" * len(header))
         peaks = []  # each planner's mean torque peak, for the note below the table
@@ -452,8 +560,10 @@ def physics_report_section(
                 cells.append(mean_sd_text(values, PHYSICS_DECIMALS[key], empty="–"))
             collisions = sum(int(run["physics"].get("collisions") or 0) for run in algo_runs)
             cells.append(str(collisions))
+            if replans:
+                cells.append(str(sum(_replans(run["physics"]) for run in algo_runs)))
             lines.append("| " + " | ".join(cells) + " |")
-        for path in (p for p in paths if p["world"] == world):
+        for path in theirs:
             physics = path["physics"]
             scaled = physics.get("path_scaled_by", 1.0)
             label = f"path {markdown_text(path['label'], code=True)}" + (
@@ -465,6 +575,8 @@ def physics_report_section(
                     value = metric_value(physics, key, per_wheel)
                     cells.append("–" if value is None else f"{value:.{PHYSICS_DECIMALS[key]}f}")
             cells.append(str(int(physics.get("collisions") or 0)))
+            if replans:
+                cells.append(str(_replans(physics)))
             lines.append("| " + " | ".join(cells) + " |")
         if len(peaks) > 1 and max(peaks) - min(peaks) <= 0.01 * max(peaks):
             lines += [
@@ -473,19 +585,77 @@ def physics_report_section(
                 "controller's acceleration limit sets it, and every plan reaches that limit, so it says nothing "
                 "about the paths; torque RMS and energy are what the paths change.",
             ]
+        if dynamic:
+            lines += ["", *moving_section(world, by_algo, theirs)]
         baselines = [b for b in BASELINES if b in by_algo]
         if "iql" in by_algo and baselines:
             verdicts = physics_claims(by_algo)
+            claims = claims_of(by_algo)
             lines += ["", f"The paper's physical claims on {world}, IQL − baseline:", ""]
-            lines.append("| IQL vs | " + " | ".join(c[0] for c in CLAIMS) + " |")
-            lines.append("|" + "---|" * (1 + len(CLAIMS)))
+            lines.append("| IQL vs | " + " | ".join(c[0] for c in claims) + " |")
+            lines.append("|" + "---|" * (1 + len(claims)))
             for baseline in baselines:
-                cells = [
-                    _claim_cell(verdicts[(key, baseline)], key, _baseline_mean(by_algo, baseline, key, wheel))
-                    for _, key, wheel, *_ in CLAIMS
-                ]
+                cells = [_claim_cell(verdicts[(c[1], baseline)], c, by_algo, baseline) for c in claims]
                 lines.append("| " + " | ".join([algo_label(baseline), *cells]) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _replans(physics: dict) -> int:
+    value = physics.get("replans")
+    return value if type(value) is int else 0
+
+
+def _has_replans(runs: list[dict]) -> bool:
+    """Whether some run's (or path's) physics counts its replans (an integer)."""
+    return any(type((run.get("physics") or {}).get("replans")) is int for run in runs)
+
+
+def moving_text(
+    counted: str = "every run that counts", driven: str = "every run that counts and was driven"
+) -> str:
+    """What the moving-body table (:func:`moving_cells`) counts, after its world's name: the
+    ``counted`` runs' collisions and share that reached the goal, the ``driven`` runs' figures."""
+    return (
+        f"apart from the walls (docs/simulation.md, Moving obstacles): *reached the goal* and the collisions "
+        f"count {counted}, each collision with a moving body the robot's fault (it drove into the body faster "
+        "than 5 cm/s) or the body's (it moved into the robot); the clearance to the nearest body present and the "
+        f"time nearer than the near-obstacle margin are mean ± SD over {driven}, whether it reached the goal or "
+        "not (a body met ends a run under the `stop` policy: the runs that reached the goal are those that met "
+        "none); the time to goal over the runs that reached it."
+    )
+
+
+def moving_cells(physics: list[dict]) -> list[str]:
+    """The moving-body figures of one planner's runs (their physics dicts, one robot's), in
+    :data:`MOVING_HEADER`'s order: reached the goal (of the runs given), the collisions summed
+    over them (:data:`MOVING_COUNTS`), the figures of :data:`MOVING_COLUMNS` over the runs
+    driven, and the time to goal over those that reached it."""
+    driven = [p for p in physics if p.get("time_s") is not None]
+    reached = [p for p in driven if p.get("reached_goal")]
+    share = f" ({len(reached) / len(physics):.0%})" if physics else ""
+    cells = [f"{len(reached)}/{len(physics)}{share}"]
+    cells += [str(sum(int(p.get(key) or 0) for p in physics)) for _, key in MOVING_COUNTS]
+    for _, key in MOVING_COLUMNS:
+        values = [float(p[key]) for p in driven if p.get(key) is not None]
+        cells.append(mean_sd_text(values, PHYSICS_DECIMALS[key], empty="–"))
+    cells.append(mean_sd_text([float(p["time_s"]) for p in reached], PHYSICS_DECIMALS["time_s"], empty="–"))
+    return cells
+
+
+def moving_section(world: str, by_algo: dict[str, list[dict]], paths: list[dict] = ()) -> list[str]:
+    """Markdown lines: the moving-body table of one world's block, a row per planner
+    (:func:`moving_cells`) and per path of another planner."""
+    lines = [f"Moving and unknown bodies on {world}, {moving_text()}", ""]
+    header = ["planner", *MOVING_HEADER]
+    lines.append("| " + " | ".join(header) + " |")
+    lines.append("|" + "---|" * len(header))
+    for algo, algo_runs in by_algo.items():
+        cells = moving_cells([run["physics"] for run in algo_runs])
+        lines.append("| " + " | ".join([algo_label(algo), *cells]) + " |")
+    for path in paths:
+        cells = moving_cells([path["physics"]])
+        lines.append("| " + " | ".join([f"path {markdown_text(path['label'], code=True)}", *cells]) + " |")
+    return lines
 
 
 # -- (c) pictures ---------------------------------------------------------------------------

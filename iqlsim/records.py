@@ -213,6 +213,15 @@ _PHYSICS = {
     "torque_peak_nm": _Optional(_Nullable(_WHEELS)),
     "torque_rms_nm": _Optional(_Nullable(_WHEELS)),
     "driven_path_m": _Optional(_ListOf(_ListOf(_NUMBER, 2))),
+    # A world's moving and unknown bodies (sim.result.MOVING_METRIC_KEYS): only for a world with
+    # some, so results of a static world, and those from before the bodies were simulated, lack them.
+    "min_clearance_moving_m": _Optional(_Nullable(_NUMBER)),
+    "mean_clearance_moving_m": _Optional(_Nullable(_NUMBER)),
+    "time_near_moving_s": _Optional(_Nullable(_NUMBER)),
+    "collisions_moving": _Optional(_Nullable(_COUNT)),
+    "collisions_moving_robot_fault": _Optional(_Nullable(_COUNT)),
+    "collisions_moving_body_fault": _Optional(_Nullable(_COUNT)),
+    "replans": _Optional(_Nullable(_COUNT)),  # an online replanner's count, where a run has one
 }
 _METRICS = {
     key: _NUMBER for key in ("cost", "length_cells", "mean_clearance_cells", "min_clearance_cells")

@@ -1,7 +1,7 @@
 """What a benchmark user reads off a sweep's store: per map family and planner the success rate,
 convergence, regret against the exact optimum, MovingAI-style suboptimality, turns, clearance,
-and per robot the physics; then the paper's claims as verdicts across the whole set (in how
-many problems each claim holds, per family). ``iqlsim sweep report`` writes it; it reads only
+and per robot the physics (and on maps with moving bodies, theirs apart); then the paper's claims
+as verdicts across the whole set (in how many problems each claim holds, per family). ``iqlsim sweep report`` writes it; it reads only
 the store, so it can run while the sweep goes on.
 """
 
@@ -17,8 +17,15 @@ from collections.abc import Sequence
 from iqlsim.claims import PAIRWISE_CLAIMS, claim_block
 from iqlsim.core.text import markdown_text
 from iqlsim.physics import CLAIMS as PHYSICAL_CLAIMS
+from iqlsim.physics import (
+    MOVING_CLAIMS,
+    MOVING_HEADER,
+    has_moving_bodies,
+    moving_cells,
+    moving_text,
+    physics_claims,
+)
 from iqlsim.physics import metric_value as physics_value
-from iqlsim.physics import physics_claims
 from iqlsim.planner.algorithms import algo_label
 from iqlsim.planner.config import REFERENCES
 from iqlsim.records import counted, protocol_of, values
@@ -140,20 +147,41 @@ def robots_in(records: list[dict]) -> list[str]:
     return list(dict.fromkeys(name for r in records for name in (r.get("physics") or {})))
 
 
+def _robot_runs(records: list[dict], robot: str) -> list[dict]:
+    """The records driven by ``robot``, with ``physics`` that robot's one dict."""
+    return [{**r, "physics": r["physics"][robot]} for r in records if robot in (r.get("physics") or {})]
+
+
+def _dynamic(records: list[dict]) -> bool:
+    """Whether some record was driven among moving bodies, by any robot."""
+    return any(has_moving_bodies(_robot_runs(records, robot)) for robot in robots_in(records))
+
+
+def _replans(physics: dict) -> int | None:
+    value = physics.get("replans")
+    return value if type(value) is int else None
+
+
 def physics_table(records: list[dict]) -> str:
-    """Per family, state, protocol, robot and planner: what the robot did."""
+    """Per family, state, protocol, robot and planner: what the robot did. On a set with moving
+    bodies the collisions are said to be the walls' (theirs: :func:`moving_table`); where some
+    record counts ``replans`` (an integer), a column sums them."""
+    replans = any(
+        _replans(physics) is not None for r in records for physics in (r.get("physics") or {}).values()
+    )
     headers = [
         "family (map)",
         "state / protocol",
         "robot",
         "planner",
         "reached (of plans)",
-        "collisions",
+        "collisions (walls)" if _dynamic(records) else "collisions",
         "min clearance (m)",
         "torque RMS (N m)",
         "peak / motor limit",
         "time at the limit (s)",
         "energy (J)",
+        *(["replans"] if replans else []),
     ]
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for family, state, protocol, mine in _map_blocks(records):
@@ -183,8 +211,34 @@ def physics_table(records: list[dict]) -> str:
                     _mean(values("time_at_torque_limit_s", False), 2),
                     _mean(values("energy_j", True), 3),
                 ]
+                if replans:
+                    row.append(str(sum(_replans(p) or 0 for p in driven)))
                 lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
+
+
+def moving_table(records: list[dict]) -> str:
+    """Per family, state, protocol, robot and planner, on the maps with moving bodies only: the
+    figures of :func:`iqlsim.physics.moving_cells` over the runs driven (reached the goal of
+    them, as *reached (of plans)*); empty when no map has moving bodies."""
+    headers = ["family (map)", "state / protocol", "robot", "planner", *MOVING_HEADER]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    for family, state, protocol, mine in _map_blocks(records):
+        for robot in robots_in(mine):
+            driven = [r for r in _robot_runs(mine, robot) if r["physics"].get("time_s") is not None]
+            if not has_moving_bodies(driven):
+                continue
+            for algo in _order(list(dict.fromkeys(r["algo"] for r in mine))):
+                physics = [r["physics"] for r in driven if r["algo"] == algo]
+                row = [
+                    family,
+                    f"{state} / {protocol}",
+                    f"`{robot}`",
+                    algo_label(algo),
+                    *moving_cells(physics),
+                ]
+                lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) if len(lines) > 2 else ""
 
 
 def _tally(verdicts: list[str], effects: list[float] = (), share: bool = False) -> str:
@@ -250,13 +304,17 @@ def physical_claims_table(records: list[dict]) -> str:
     robots = robots_in(records)
     if not robots:
         return ""
-    headers = ["family", "state / protocol", "robot", *(f"{c[0]} vs CQL" for c in PHYSICAL_CLAIMS)]
+    # The moving bodies' claims (iqlsim.physics.MOVING_CLAIMS) count the problems on maps with
+    # moving bodies only: elsewhere there is nothing to claim (a cell of "–" where a row has none).
+    claims = PHYSICAL_CLAIMS + MOVING_CLAIMS if _dynamic(records) else PHYSICAL_CLAIMS
+    moving = {c[1] for c in MOVING_CLAIMS}
+    headers = ["family", "state / protocol", "robot", *(f"{c[0]} vs CQL" for c in claims)]
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for family, state, protocol, mine in _blocks(records):
         problems = _by_problem(mine)
         for robot in robots:
-            verdicts_by_claim: dict[str, list[str]] = {c[1]: [] for c in PHYSICAL_CLAIMS}
-            effects_by_claim: dict[str, list[float]] = {c[1]: [] for c in PHYSICAL_CLAIMS}
+            verdicts_by_claim: dict[str, list[str]] = {c[1]: [] for c in claims}
+            effects_by_claim: dict[str, list[float]] = {c[1]: [] for c in claims}
             for runs in problems:
                 by_algo: dict[str, list[dict]] = {}
                 for r in runs:
@@ -264,14 +322,28 @@ def physical_claims_table(records: list[dict]) -> str:
                     if r["algo"] in TABLE_ORDER and physics and counted(r):
                         by_algo.setdefault(r["algo"], []).append({**r, "physics": physics})
                 verdicts = physics_claims(by_algo) if "cql" in by_algo else {}
-                for _, key, *_ in PHYSICAL_CLAIMS:
+                dynamic = any(has_moving_bodies(side) for side in by_algo.values())
+                for _, key, *_ in claims:
+                    if key in moving and not dynamic:
+                        continue
                     verdict = verdicts.get((key, "cql"))
                     verdicts_by_claim[key].append("untestable" if verdict is None else verdict.word)
                     if verdict is not None and verdict.difference is not None:
                         effects_by_claim[key] += _measured(verdict.difference.mean)
-            cells = [_tally(verdicts_by_claim[c[1]], effects_by_claim[c[1]]) for c in PHYSICAL_CLAIMS]
+            cells = [
+                _tally(verdicts_by_claim[c[1]], effects_by_claim[c[1]]) if verdicts_by_claim[c[1]] else "–"
+                for c in claims
+            ]
             lines.append("| " + " | ".join([family, f"{state} / {protocol}", f"`{robot}`", *cells]) + " |")
     return "\n".join(lines)
+
+
+MOVING_CLAIMS_NOTE = (
+    "The moving bodies' claims count the problems on maps with moving or unknown bodies only (–: none in the "
+    "row), each judged over every run that counts and was driven, whether it reached the goal or not (a body "
+    "met ends a run under the `stop` policy), in one Holm family with the others; effects in m and in "
+    "collisions a run."
+)
 
 
 def failures_section(failures: list[dict]) -> str:
@@ -343,9 +415,16 @@ def summary_report(
     ]
     if robots_in(records):
         parts += ["### In physics (IQL against CQL)", "", physical_claims_table(records), ""]
+        if _dynamic(records):
+            parts += [MOVING_CLAIMS_NOTE, ""]
     parts += ["## Planners, per map", "", planner_table(records), ""]
     if robots_in(records):
         parts += ["## Physics, per robot", "", physics_table(records), ""]
+    moving = moving_table(records)
+    if moving:
+        text = moving_text("every run driven", "every run driven")
+        parts += ["## Moving bodies, per robot", "", f"On the maps with moving or unknown bodies, {text}"]
+        parts += ["", moving, ""]
     for name in figures:
         parts += [f"![{name}]({name})", ""]
     failed = failures_section(failures)
