@@ -11,6 +11,8 @@ from gymnasium import spaces
 
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.controller import PDFollower, advance_waypoint, path_left_m, suffix_lengths_m
+from iqlsim.sim.lidar import SENSORS, Lidar, LidarConfig, Scan, lidar_for_robot
+from iqlsim.sim.metrics import MovingCollision
 from iqlsim.sim.path_file import path_ends_at_goal
 from iqlsim.sim.stepper import Measurement, Stepper
 from iqlsim.worlds import World, parse_world, resolve_world
@@ -38,6 +40,9 @@ OBS = {name: index for index, name in enumerate(OBSERVATION_FIELDS)}
 #: robot (the Jackal's wheels reach 1.83x); only a collision's impulse or a policy's extreme torques
 #: go beyond (a wheel that loses grip spins up to pybullet's own cap of 100 rad/s, 15x the Burger's).
 SPEED_RANGE = 5.0
+
+#: ``lidar="robot"``: the robot's own sensor preset (:func:`sim.lidar.lidar_for_robot`).
+ROBOT_LIDAR = "robot"
 
 HUMAN_RENDER_REFUSAL = (
     "DiffDrive-v0 has no 'human' render mode (it opens no window, and pygame is not a dependency of "
@@ -108,6 +113,37 @@ def observation_space(config: SimConfig, extent_m: np.ndarray, plan_length_m: fl
     return spaces.Box(low, high, dtype=np.float64)
 
 
+def resolve_lidar(lidar: str | LidarConfig | None, robot: str) -> LidarConfig | None:
+    """The sensor of the env's ``lidar`` argument: None (no scan), a :data:`sim.lidar.SENSORS`
+    preset's name, ``"robot"`` for the preset of the robot named ``robot``, or a
+    :class:`LidarConfig` (validated); a ValueError naming the choices for anything else."""
+    if lidar is None:
+        return None
+    if isinstance(lidar, LidarConfig):
+        return lidar.validate()
+    if lidar == ROBOT_LIDAR:
+        return lidar_for_robot(robot)
+    if isinstance(lidar, str) and lidar in SENSORS:
+        return SENSORS[lidar]
+    raise ValueError(
+        f"lidar {str(lidar)[:60]!r}: no such sensor; give {ROBOT_LIDAR!r} (the robot's own), one of "
+        f"{', '.join(SENSORS)} (sim/lidar.py SENSORS), a LidarConfig, or None for no scan"
+    )
+
+
+def scan_space(config: LidarConfig) -> spaces.Box:
+    """The ``scan`` entry's space: one range per beam in [0, ``range_max_m``], float32."""
+    return spaces.Box(0.0, config.range_max_m, shape=(config.beams,), dtype=np.float32)
+
+
+def scan_observation(scan: Scan) -> np.ndarray:
+    """A scan's ranges as the ``scan`` entry holds them: no return (LaserScan's +inf) as
+    ``range_max``, too close (-inf) as 0, so that every value lies in :func:`scan_space`."""
+    ranges = np.nan_to_num(scan.ranges_m, posinf=scan.range_max_m, neginf=0.0)
+    # Rounding is monotonic: a range at most range_max stays at most float32(range_max).
+    return ranges.astype(np.float32)
+
+
 class DiffDriveEnv(gymnasium.Env):
     """A differential-drive robot in pybullet following a planned path through a grid world.
 
@@ -124,6 +160,17 @@ class DiffDriveEnv(gymnasium.Env):
     made through ``gymnasium.make("iqlsim/DiffDrive-v0", world=...)`` with neither, the env plans
     the exact shortest path for the robot itself (:func:`iqlsim.envs.make_diffdrive`). Constructed
     directly with neither, it drives the straight line from start to goal.
+
+    A world with moving and unknown bodies (docs/worlds.md, Moving obstacles; the bundled
+    ``two_walls_crossing``, ``two_walls_person``, ``two_walls_door``, ``mixed_obstacles_crossing``
+    and ``mixed_obstacles_walkers``) has them in the physics, placed by the sim clock
+    (``sim.scene.MovingBodies``, docs/simulation.md). The planned path does not know them:
+    the plan is made on the world's map. On such a world ``info`` also holds
+    ``in_contact_moving`` (a contact with a body within the step), ``clearance_moving_m`` (m,
+    chassis to the nearest body present; inf while none is) and ``moving_hit`` (None, or at a
+    step with such a contact the keys of a ``sim.json`` ``moving_collisions`` entry: ``time_s``,
+    ``body``, ``kind``, ``fault`` (``robot`` or ``body``: who moved into whom), ``approach_mps``,
+    ``body_speed_mps``); a static world's ``info`` has none of the three.
 
     ## Action Space
     ``Box(-1, 1, (2,), float32)``: the left and right wheel torques as fractions of the robot's
@@ -156,19 +203,34 @@ class DiffDriveEnv(gymnasium.Env):
     round them (gymnasium's and Stable-Baselines3's env checkers accept float64, and SB3's
     policies cast it to float32 themselves).
 
+    With ``lidar`` (a :data:`sim.lidar.SENSORS` preset's name such as ``"lds01"``, ``"robot"``
+    for the robot's own preset, or a :class:`sim.lidar.LidarConfig`) the observation is
+    ``Dict({"state": the Box above, "scan": Box(0, range_max_m, (beams,), float32)})``: one
+    scan from the robot's pose at every reset and step (at the control rate, whatever the
+    sensor's ``rate_hz``; one ``rayTestBatch``, 0.4 to 2 ms CPU for 360 beams), beams
+    counter-clockwise from ``angle_min`` as ``sim.lidar`` casts them, moving bodies seen where
+    they are at the step's end. Unlike ``sensor_msgs/LaserScan``, whose ranges are +inf for no
+    return and -inf for too close (REP 117), the entry holds ``range_max_m`` and 0 for those, so
+    that it lies in its Box; ``env.unwrapped.last_scan`` is the scan with the infinities (a
+    :class:`sim.lidar.Scan`). The range noise is drawn from
+    ``numpy.random.default_rng(lidar_seed)``, one stream across episodes, which
+    ``reset(seed=s)`` restarts as ``default_rng([lidar_seed, s])``: the same seeds give the same
+    observations bit for bit. ``lidar=None`` (the default) is the Box alone.
+
     ## Rewards
     ``progress_reward_per_m`` per metre of plan length driven, minus ``torque_cost`` times the
     step's integral of tau_left^2 + tau_right^2, minus ``collision_penalty`` at each new contact
-    with an obstacle, plus ``goal_bonus`` on reaching the goal.
+    with an obstacle, a wall or a moving body, plus ``goal_bonus`` on reaching the goal.
 
     ## Termination
     Terminated when the robot stops within the goal tolerance of the last waypoint, or on touching
-    an obstacle when the collision policy is ``stop``. Truncated after ``stuck_time_s`` without
-    ``stuck_progress_m`` of progress, or at the time limit (``SimConfig.time_limit_s``, by default
-    60 s plus 3 times the plan's length at top speed; the env ends its own episodes, so its id
-    is registered without a step limit of its own). ``info["failure"]`` says why a run
-    ended short of the goal (``collision``, ``stuck``, ``timeout``, ``plan_incomplete`` when the
-    plan's last waypoint is not the world's goal) and is None otherwise.
+    an obstacle or a moving body (whoever's fault) when the collision policy is ``stop``.
+    Truncated after ``stuck_time_s`` without ``stuck_progress_m`` of progress, or at the time
+    limit (``SimConfig.time_limit_s``, by default 60 s plus 3 times the plan's length at top
+    speed; the env ends its own episodes, so its id is registered without a step limit of its
+    own). ``info["failure"]`` says why a run ended short of the goal (``collision``, ``stuck``,
+    ``timeout``, ``plan_incomplete`` when the plan's last waypoint is not the world's goal) and
+    is None otherwise.
 
     ## Rendering
     ``render_mode="rgb_array"``: a top-down image of the scene, the plan and the path driven so
@@ -199,6 +261,8 @@ class DiffDriveEnv(gymnasium.Env):
         goal_bonus: float = 1.0,
         robot: str | None = None,
         plan=None,
+        lidar: str | LidarConfig | None = None,
+        lidar_seed: int = 0,
     ):
         if isinstance(world, str):
             world = resolve_world(world)
@@ -251,8 +315,25 @@ class DiffDriveEnv(gymnasium.Env):
         self.collision_penalty = collision_penalty
         self.goal_bonus = goal_bonus
 
+        #: The LiDAR of the observation's ``scan`` entry (None: no scan).
+        self.lidar_config = resolve_lidar(lidar, self.config.robot)
+        if isinstance(lidar_seed, bool) or not isinstance(lidar_seed, (int, np.integer)) or lidar_seed < 0:
+            raise ValueError(f"lidar_seed {lidar_seed!r}: must be a whole number, 0 or more")
+        self.lidar_seed = int(lidar_seed)
+
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.observation_space = observation_space(self.config, extent_m, float(self._suffix_m[0]))
+        self._state_space = observation_space(self.config, extent_m, float(self._suffix_m[0]))
+        self.observation_space = self._state_space
+        self._lidar: Lidar | None = None
+        self._lidar_rng = np.random.default_rng(self.lidar_seed)
+        #: The last observation's scan as sim.lidar gives it (+inf, -inf kept); None without a LiDAR.
+        self.last_scan: Scan | None = None
+        if self.lidar_config is not None:
+            self.observation_space = spaces.Dict(
+                {"state": self._state_space, "scan": scan_space(self.lidar_config)}
+            )
+        # The bodies a moving_hit's index names; None on a static world (no moving keys in info).
+        self._moving_bodies = None if self.world.dynamics.empty else self.world.dynamics.bodies
         self._stepper = Stepper(self.world, self.config)
         #: The world's own frame (``map`` for a ROS import, else ``grid``): where trace.csv and
         #: plan.json put the positions this env observes in the frame ``grid``.
@@ -296,6 +377,16 @@ class DiffDriveEnv(gymnasium.Env):
         super().reset(seed=seed)
         start = self.waypoints_m[0]
         measurement = self._stepper.reset(float(start[0]), float(start[1]), start_yaw_rad(self.waypoints_m))
+        if self.lidar_config is not None:
+            if seed is not None:
+                self._lidar_rng = np.random.default_rng([self.lidar_seed, seed])
+            # In the scene just rebuilt.
+            self._lidar = Lidar(
+                self._stepper.client,
+                self.lidar_config,
+                obstacle_height_m=self.config.obstacle_height_m,
+                rng=self._lidar_rng,
+            )
         self._index = advance_waypoint(
             1, start[0], start[1], self.waypoints_m, self.config.acceptance_radius_m
         )
@@ -442,7 +533,7 @@ class DiffDriveEnv(gymnasium.Env):
             self._index, measurement.state.x_m, measurement.state.y_m, self._waypoint_rows, self._suffix_rows
         )
 
-    def _observation(self, measurement: Measurement) -> np.ndarray:
+    def _observation(self, measurement: Measurement) -> np.ndarray | dict[str, np.ndarray]:
         s = measurement.state
         target = self.waypoints_m[self._index]
         is_goal = 1.0 if self._index == len(self.waypoints_m) - 1 else 0.0
@@ -463,12 +554,16 @@ class DiffDriveEnv(gymnasium.Env):
             dtype=np.float64,
         )
         self.unclipped_observation = observation
-        clipped = np.clip(observation, self.observation_space.low, self.observation_space.high)
+        state_space = self._state_space
+        clipped = np.clip(observation, state_space.low, state_space.high)
         self._clipped = not np.array_equal(clipped, observation)
-        return clipped
+        if self._lidar is None:
+            return clipped
+        self.last_scan = scan = self._lidar.scan(s.x_m, s.y_m, s.yaw_rad, measurement.time_s)
+        return {"state": clipped, "scan": scan_observation(scan)}
 
     def _info(self, measurement: Measurement, reached_goal: bool, failure: str | None) -> dict:
-        return {
+        info = {
             "time_s": measurement.time_s,
             "torque_left_nm": measurement.torque_left_nm,
             "torque_right_nm": measurement.torque_right_nm,
@@ -482,6 +577,26 @@ class DiffDriveEnv(gymnasium.Env):
             "frame_id": GRID,
             "world_frame": self.frame.to_dict(),  # a new dict each call: a caller may keep or change it
         }
+        if self._moving_bodies is not None:
+            info["in_contact_moving"] = measurement.in_contact_moving
+            info["clearance_moving_m"] = measurement.clearance_moving_m
+            info["moving_hit"] = self._moving_hit(measurement)
+        return info
+
+    def _moving_hit(self, measurement: Measurement) -> dict | None:
+        """The step's first contact with a moving body as ``sim.json`` records a collision."""
+        hit = measurement.moving_hit
+        if hit is None:
+            return None
+        body = self._moving_bodies[hit.body]
+        return MovingCollision(
+            time_s=float(hit.time_s),
+            body=body.name,
+            kind=body.kind,
+            fault=hit.fault,
+            approach_mps=float(hit.approach_mps),
+            body_speed_mps=float(hit.body_speed_mps),
+        ).to_dict()
 
 
 class PDPolicy:
