@@ -15,7 +15,16 @@ What the bag holds, every topic in standard messages (docs/ros.md has the table 
   (geometry_msgs/PolygonStamped), one message per trace row;
 - ``/tf_static`` (transient local): base_footprint -> base_link, as the TurtleBot3 description's
   fixed ``base_joint``, so that a ``robot_state_publisher`` beside ``ros2 bag play`` gives
-  base_link no second parent.
+  base_link no second parent; in a run with sensing also base_link -> base_scan, the LiDAR's
+  mount point (the description's ``scan_joint``).
+
+A run with sensing (``run --replan none|replan``) adds ``/scan`` (sensor_msgs/LaserScan in
+``base_scan``, one message per row of scans.npy, at its time) and ``/replans``
+(visualization_msgs/MarkerArray: where the robot was at each replan of sim.json's
+``sensing.replans`` and how it ended); a world with moving or unknown bodies adds
+``/moving_obstacles`` (visualization_msgs/MarkerArray: each body's box or cylinder at each
+trace row, deleted while it is not there) and ``/clearance_moving`` (std_msgs/Float64: trace.csv's
+column). A static run without sensing holds none of the four, and is the bag it was before them.
 
 Every stamp is the run's simulated time (trace.csv's ``t``: 0 at the start), never the wall
 clock, and the messages are made from trace.csv's own numbers, so the same run gives the same
@@ -29,8 +38,9 @@ installation is needed. It is imported only when a bag is asked for.
 
 from __future__ import annotations
 
+import heapq
 import math
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,8 +48,10 @@ import numpy as np
 
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.errors import SimError
+from iqlsim.sim.lidar import LidarConfig, Scan
 from iqlsim.sim.trace import MOVING_COLUMNS, TRACE_COLUMNS
 from iqlsim.worlds.cspace import inflate
+from iqlsim.worlds.dynamics import CYLINDER
 from iqlsim.worlds.frames import Frame
 from iqlsim.worlds.world import World
 
@@ -55,6 +67,8 @@ reader parses (it writes 5; 6 to 8 add fields it does not read). The message def
 their type hashes come from that distribution's type store."""
 
 MAP_FRAME, ODOM_FRAME, BASE_FRAME, FOOTPRINT_FRAME = "map", "odom", "base_link", "base_footprint"
+SCAN_FRAME = "base_scan"
+"""The LiDAR's frame, by TurtleBot3's name (turtlebot3_description: ``scan_joint``, base_link -> base_scan)."""
 WHEEL_JOINTS = ("wheel_left_joint", "wheel_right_joint")
 """The TurtleBot3 description's names for the two driven wheels' joints."""
 CIRCLE_POINTS = 16
@@ -74,8 +88,17 @@ TOPICS = (
     ("/joint_states", "sensor_msgs/msg/JointState"),
     ("/clearance", "std_msgs/msg/Float64"),
     ("/footprint", "geometry_msgs/msg/PolygonStamped"),
+    ("/scan", "sensor_msgs/msg/LaserScan"),
+    ("/replans", "visualization_msgs/msg/MarkerArray"),
+    ("/moving_obstacles", "visualization_msgs/msg/MarkerArray"),
+    ("/clearance_moving", "std_msgs/msg/Float64"),
 )
-"""Every topic and its type, in the order the connections are written."""
+"""Every topic a bag may hold and its type, in the order the connections are written: the first
+nine in every bag, :data:`SENSING_TOPICS` in a run with sensing, :data:`MOVING_TOPICS` in a
+world with moving bodies (:func:`bag_topics`). Added at the end, so that a bag without them has
+the connections, and the bytes, it had before they were added."""
+SENSING_TOPICS = ("/scan", "/replans")
+MOVING_TOPICS = ("/moving_obstacles", "/clearance_moving")
 LATCHED = ("/map", "/global_costmap/costmap", "/plan", "/tf_static")
 """The topics written once, at t = 0, offered transient local so that a late subscriber
 (RViz started after ``ros2 bag play``) still gets them: as map_server offers /map and tf2's
@@ -116,6 +139,44 @@ class BagRun:
     trace: TraceRows
     about: dict[str, str]
     """What the bag's ``custom_data`` records (the run folder, the world, the frame)."""
+    sensing: SensingRows | None = None
+    """A run with sensing's scans and replans (None: a run without the LiDAR)."""
+
+
+@dataclass(frozen=True)
+class ReplanMark:
+    """One replan of sim.json's ``sensing.replans`` as the bag shows it: when, where the robot
+    was (in the frame of the positions it is given in) and how it ended (``replanned``,
+    ``no_path``, ``goal_blocked``, ``start_blocked``)."""
+
+    t_s: float
+    x_m: float
+    y_m: float
+    outcome: str
+
+
+@dataclass(frozen=True, eq=False)
+class SensingRows:
+    """A run's sensing as read: its LiDAR (sim.json's ``sensing.lidar``), every scan (scans.npy:
+    the times [N] and the ranges [N, beams], +inf no return, -inf too close) and the replans."""
+
+    lidar: LidarConfig
+    scan_times_s: np.ndarray
+    scan_ranges_m: np.ndarray
+    replans: tuple[ReplanMark, ...]
+    mode: str
+    """sim.json's ``sensing.config.replan``: ``none`` or ``replan``."""
+
+    def in_frame(self, frame: Frame) -> SensingRows:
+        """The same with the replans' positions (read in the grid's frame) in ``frame``."""
+        if not self.replans:
+            return self
+        points = frame.points_out([[mark.x_m, mark.y_m] for mark in self.replans])
+        marks = tuple(
+            ReplanMark(mark.t_s, float(x), float(y), mark.outcome)
+            for mark, (x, y) in zip(self.replans, points, strict=True)
+        )
+        return SensingRows(self.lidar, self.scan_times_s, self.scan_ranges_m, marks, self.mode)
 
 
 def parse_trace_csv(text: str, source: str) -> TraceRows:
@@ -124,8 +185,8 @@ def parse_trace_csv(text: str, source: str) -> TraceRows:
     is a :class:`SimError` naming the file and line."""
     lines = text.splitlines()
     header = ",".join((*TRACE_COLUMNS, "frame_id"))
-    # A world with moving bodies adds their clearance before frame_id (sim.trace.MOVING_COLUMNS):
-    # read past, not bagged (inf while no body is present).
+    # A world with moving bodies adds their clearance before frame_id (sim.trace.MOVING_COLUMNS;
+    # inf while no body is present): bagged as /clearance_moving.
     moving = ",".join((*TRACE_COLUMNS, *MOVING_COLUMNS, "frame_id"))
     fix = "give the trace.csv that 'iqlsim simulate' or 'iqlsim run' wrote"
     if not lines or lines[0] not in (header, moving):
@@ -135,6 +196,7 @@ def parse_trace_csv(text: str, source: str) -> TraceRows:
     width = len(TRACE_COLUMNS)
     extra = len(MOVING_COLUMNS) if lines[0] == moving else 0
     table = np.empty((len(lines) - 1, width))
+    moving_table = np.empty((len(lines) - 1, extra))
     frame_ids = set()
     for number, line in enumerate(lines[1:], start=2):
         cells = line.split(",")
@@ -142,8 +204,11 @@ def parse_trace_csv(text: str, source: str) -> TraceRows:
             raise SimError(f"{source}:{number}: {len(cells)} values, not {width + extra + 1} ({fix})")
         try:
             table[number - 2] = [float(cell) for cell in cells[:width]]
-            if any(math.isnan(float(cell)) for cell in cells[width : width + extra]):
-                raise ValueError
+            if extra:
+                values = [float(cell) for cell in cells[width : width + extra]]
+                if any(math.isnan(value) for value in values):
+                    raise ValueError
+                moving_table[number - 2] = values
         except ValueError:
             raise SimError(f"{source}:{number}: a value that is not a number ({fix})") from None
         frame_ids.add(cells[-1])
@@ -162,7 +227,140 @@ def parse_trace_csv(text: str, source: str) -> TraceRows:
             f"{source}:{number}: the time {float(t[number - 2])!r} is not after line {number - 1}'s {float(t[number - 3])!r} "
             f"(the time column increases row by row) ({fix})"
         )
-    return TraceRows({name: table[:, i] for i, name in enumerate(TRACE_COLUMNS)}, frame_ids.pop())
+    columns = {name: table[:, i] for i, name in enumerate(TRACE_COLUMNS)}
+    if extra:
+        columns.update({name: moving_table[:, i] for i, name in enumerate(MOVING_COLUMNS)})
+    return TraceRows(columns, frame_ids.pop())
+
+
+SENSING_FIX = "give the sim.json 'iqlsim run --replan' wrote, or run it again"
+SCANS_FIX = "give the scans.npy 'iqlsim run --replan' wrote beside this sim.json, or run it again"
+MAX_OUTCOME_CHARS = 64
+"""A replan's ``outcome`` is a word of sim.replan's (``replanned``, ``no_path``, ...); the bag
+shows any short one, so that a new outcome there needs no change here."""
+
+
+def _finite_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def parse_sensing(sensing, source: str) -> tuple[LidarConfig, tuple[ReplanMark, ...], str, int | None]:
+    """sim.json's ``sensing`` object as (its LiDAR, its replans in the grid's frame, the replan
+    mode, the number of scans it records or None); anything else is a :class:`SimError`
+    naming ``source`` (sim.json) and the key."""
+    where = f"{source}: sensing"
+    if not isinstance(sensing, dict):
+        raise SimError(f"{where} is not an object ({SENSING_FIX})")
+    lidar = sensing.get("lidar")
+    if not isinstance(lidar, dict):
+        raise SimError(f"{where}.lidar is missing or not an object ({SENSING_FIX})")
+    try:
+        config = LidarConfig(**lidar).validate()
+    except SimError as exc:
+        raise SimError(f"{where}.lidar: {exc} ({SENSING_FIX})") from None
+    except (TypeError, ValueError) as exc:  # a key this version has not, or a value of the wrong kind
+        raise SimError(f"{where}.lidar is not a LiDAR this version reads ({exc}) ({SENSING_FIX})") from None
+    replans = sensing.get("replans", [])
+    if not isinstance(replans, list):
+        raise SimError(f"{where}.replans is not a list ({SENSING_FIX})")
+    marks = []
+    for k, replan in enumerate(replans):
+        fields = replan if isinstance(replan, dict) else {}
+        numbers = [fields.get(key) for key in ("t_s", "x_m", "y_m")]
+        outcome = fields.get("outcome")
+        named = isinstance(outcome, str) and 0 < len(outcome) <= MAX_OUTCOME_CHARS
+        if not all(_finite_number(v) for v in numbers) or not named:
+            raise SimError(
+                f"{where}.replans[{k}] is not a replan (finite t_s, x_m, y_m and an outcome) ({SENSING_FIX})"
+            )
+        if numbers[0] < 0 or (marks and numbers[0] < marks[-1].t_s):
+            raise SimError(
+                f"{where}.replans[{k}]: t_s {numbers[0]!r} is before the replan above it or 0 ({SENSING_FIX})"
+            )
+        marks.append(ReplanMark(*(float(v) for v in numbers), outcome))
+    config_doc = sensing.get("config")
+    mode = config_doc.get("replan") if isinstance(config_doc, dict) else None
+    if mode not in ("none", "replan"):
+        raise SimError(f"{where}.config.replan is not 'none' or 'replan' ({SENSING_FIX})")
+    scans = sensing.get("scans")
+    count = scans if isinstance(scans, int) and not isinstance(scans, bool) else None
+    return config, tuple(marks), mode, count
+
+
+def parse_scans(
+    table: np.ndarray,
+    lidar: LidarConfig,
+    source: str,
+    count: int | None = None,
+    last_time_s: float = math.inf,
+) -> tuple[np.ndarray, np.ndarray]:
+    """scans.npy's array (:func:`iqlsim.commands.simulate.sensing_files`: a row a scan, its time
+    then one range per beam) as (times [N], ranges [N, beams]), checked against the LiDAR that
+    took it (``lidar``), the number of scans sim.json records (``count``) and the trace's end
+    (``last_time_s``): a :class:`SimError` naming ``source`` and the row otherwise."""
+    if not isinstance(table, np.ndarray) or table.dtype != np.float64:
+        kind = table.dtype if isinstance(table, np.ndarray) else type(table).__name__
+        raise SimError(f"{source}: a {kind} array, not float64 ({SCANS_FIX})")
+    want = 1 + lidar.beams
+    if table.ndim != 2 or table.shape[1] != want:
+        raise SimError(
+            f"{source}: an array of shape {table.shape}, not (scans, {want}): a row is a scan's time "
+            f"and the {lidar.beams} ranges of sim.json's {lidar.model} ({SCANS_FIX})"
+        )
+    if count is not None and len(table) != count:
+        raise SimError(f"{source}: {len(table)} scans, but sim.json records {count} ({SCANS_FIX})")
+    times = np.array(table[:, 0])
+    bad = np.flatnonzero(~np.isfinite(times) | (times < 0))
+    if bad.size:
+        row = int(bad[0])
+        raise SimError(
+            f"{source}: row {row} (from 0): its time {float(times[row])!r} is not a time >= 0 s ({SCANS_FIX})"
+        )
+    behind = np.flatnonzero(np.diff(times) <= 0)
+    if behind.size:
+        row = int(behind[0]) + 1
+        raise SimError(
+            f"{source}: row {row} (from 0): its time {float(times[row])!r} s is not after row {row - 1}'s "
+            f"{float(times[row - 1])!r} ({SCANS_FIX})"
+        )
+    if len(times) and times[-1] > last_time_s + 1e-6:
+        raise SimError(
+            f"{source}: its last scan, at {float(times[-1])!r} s, is after the trace's last row "
+            f"({last_time_s!r} s): the scans are another run's ({SCANS_FIX})"
+        )
+    ranges = np.array(table[:, 1:])
+    # REP 117: a range within [range_min, range_max], +inf no return, -inf too close; nothing else.
+    finite = np.isfinite(ranges)
+    wrong = np.isnan(ranges) | (finite & ((ranges < lidar.range_min_m) | (ranges > lidar.range_max_m)))
+    if wrong.any():
+        row, beam = (int(i) for i in np.argwhere(wrong)[0])
+        raise SimError(
+            f"{source}: row {row} (from 0), beam {beam}: {float(ranges[row, beam])!r} is no range of the "
+            f"{lidar.model} ({lidar.range_min_m:g} to {lidar.range_max_m:g} m, +inf or -inf) ({SCANS_FIX})"
+        )
+    return times, ranges
+
+
+def sensing_rows(
+    sensing, table: np.ndarray, sim_source: str, scans_source: str, last_time_s: float
+) -> SensingRows:
+    """sim.json's ``sensing`` and scans.npy's array, checked (:func:`parse_sensing`,
+    :func:`parse_scans`), as :class:`SensingRows` (the replans in the grid's frame)."""
+    lidar, replans, mode, count = parse_sensing(sensing, sim_source)
+    times, ranges = parse_scans(table, lidar, scans_source, count, last_time_s)
+    return SensingRows(lidar, times, ranges, replans, mode)
+
+
+def bag_topics(run: BagRun) -> tuple[tuple[str, str], ...]:
+    """The topics (and types) ``run``'s bag holds, in :data:`TOPICS`' order."""
+    held = {topic for topic, _ in TOPICS} - set(SENSING_TOPICS) - set(MOVING_TOPICS)
+    if run.sensing is not None:
+        held |= set(SENSING_TOPICS)
+    if not run.world.dynamics.empty:
+        held.add("/moving_obstacles")
+    if "clearance_moving" in run.trace.columns:
+        held.add("/clearance_moving")
+    return tuple((topic, msgtype) for topic, msgtype in TOPICS if topic in held)
 
 
 def _rosbags():
@@ -296,6 +494,43 @@ class _Messages:
     def vector(self, x: float = 0.0, y: float = 0.0, z: float = 0.0):
         return self.T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=float(z))
 
+    def marker(
+        self,
+        ns: int,
+        namespace: str,
+        marker_id: int,
+        action: int,
+        kind: int = 0,
+        pose=None,
+        scale: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        rgba: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+        text: str = "",
+    ):
+        """A visualization_msgs/Marker in ``map`` that stays until replaced (lifetime 0)."""
+        T = self.T
+        empty = np.zeros(0, dtype=np.uint8)
+        return T["visualization_msgs/msg/Marker"](
+            header=self.header(ns, MAP_FRAME),
+            ns=namespace,
+            id=marker_id,
+            type=kind,
+            action=action,
+            pose=pose if pose is not None else self.pose(0.0, 0.0, 0.0),
+            scale=self.vector(*scale),
+            color=T["std_msgs/msg/ColorRGBA"](*(float(v) for v in rgba)),
+            lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
+            frame_locked=False,
+            points=[],
+            colors=[],
+            texture_resource="",
+            texture=T["sensor_msgs/msg/CompressedImage"](header=self.header(0, ""), format="", data=empty),
+            uv_coordinates=[],
+            text=text,
+            mesh_resource="",
+            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="", data=empty),
+            mesh_use_embedded_materials=False,
+        )
+
     def grid(self, world: World, frame: Frame, values: np.ndarray):
         info = self.T["nav_msgs/msg/MapMetaData"](
             map_load_time=self.time(0),
@@ -309,10 +544,11 @@ class _Messages:
 
 def messages(run: BagRun, store) -> Iterator[tuple[str, int, object]]:
     """Every message of the bag as (topic, time in ns, message), in time order: the latched
-    topics at 0, then each trace row's five."""
+    topics at 0, then each trace row's five (and, in a world with moving bodies, its two more),
+    with a run's scans and replans merged in at their times (after the row of the same time)."""
     m = _Messages(store)
     T = m.T
-    trace, config = run.trace, run.config
+    config = run.config
     grid, costmap = occupancy_values(run.world, config)
     yield "/map", 0, m.grid(run.world, run.frame, grid)
     yield "/global_costmap/costmap", 0, m.grid(run.world, run.frame, costmap)
@@ -325,13 +561,42 @@ def messages(run: BagRun, store) -> Iterator[tuple[str, int, object]]:
     # base_footprint is the pose on the floor (what odometry reports, as TurtleBot3's does);
     # base_link the sim's base origin above it: the axle's midpoint, a wheel radius up.
     static = [m.transform(0, FOOTPRINT_FRAME, BASE_FRAME, 0.0, 0.0, 0.0, base_link_height_m(config))]
+    if run.sensing is not None:
+        lidar = run.sensing.lidar
+        x, y, z = scan_mount_m(lidar, config)
+        static.append(m.transform(0, BASE_FRAME, SCAN_FRAME, x, y, 0.0, z))
     yield "/tf_static", 0, T["tf2_msgs/msg/TFMessage"](transforms=static)
+    streams: list[Iterable[tuple[str, int, object]]] = [_row_messages(run, m)]
+    if run.sensing is not None:
+        streams += [_scan_messages(run.sensing, m), _replan_messages(run.sensing, m)]
+    # heapq.merge is stable: at one time, the row's messages, then the scan, then the replans.
+    yield from heapq.merge(*streams, key=lambda item: item[1])
+
+
+def scan_mount_m(lidar: LidarConfig, config: SimConfig) -> tuple[float, float, float]:
+    """base_scan in base_link: the mount point ahead of and left of the axle's midpoint, and its
+    height above the floor less base_link's own (:func:`base_link_height_m`), so that base_scan
+    is ``mount_height_m`` above base_footprint, as the TurtleBot3 description puts it (the
+    Burger's 0.172 m above a base_link 0.010 m up: 0.182 m)."""
+    return (
+        float(lidar.mount_x_m),
+        float(lidar.mount_y_m),
+        float(lidar.mount_height_m) - base_link_height_m(config),
+    )
+
+
+def _row_messages(run: BagRun, m: _Messages) -> Iterator[tuple[str, int, object]]:
+    """Each trace row's messages, at its time."""
+    T = m.T
+    trace, config = run.trace, run.config
     zero_covariance = np.zeros(36)
     outline = footprint_outline(config)
     t = trace["t"]
     left = wheel_positions(t, trace["wheel_speed_left"])
     right = wheel_positions(t, trace["wheel_speed_right"])
     names = list(WHEEL_JOINTS)
+    moving = "clearance_moving" in trace.columns
+    bodies = None if run.world.dynamics.empty else _BodyTracks(run, m)
     for k, ns in enumerate(stamp_ns(t).tolist()):
         x, y, yaw = float(trace["x"][k]), float(trace["y"][k]), float(trace["yaw"][k])
         # The physics' pose is exact (no drift to correct), so odom coincides with map.
@@ -369,6 +634,126 @@ def messages(run: BagRun, store) -> Iterator[tuple[str, int, object]]:
             ns,
             T["geometry_msgs/msg/PolygonStamped"](header=m.header(ns, MAP_FRAME), polygon=polygon),
         )
+        if moving:
+            yield "/clearance_moving", ns, T["std_msgs/msg/Float64"](data=float(trace["clearance_moving"][k]))
+        if bodies is not None:
+            yield "/moving_obstacles", ns, bodies.markers(k, ns)
+
+
+MOVING_RGBA = (0.90, 0.30, 0.20, 0.85)
+UNKNOWN_RGBA = (0.60, 0.25, 0.80, 0.85)
+"""The bodies' colours: a moving body (and a walker) red-orange, an unknown one purple."""
+REPLANNED_RGBA, FAILED_RGBA, LABEL_RGBA = (
+    (0.20, 0.80, 0.30, 0.9),
+    (0.90, 0.15, 0.15, 0.9),
+    (1.0, 1.0, 1.0, 1.0),
+)
+REPLAN_MARK_M, REPLAN_LABEL_M = 0.2, 0.15
+"""A replan's sphere (its diameter) and its label's letters (their height)."""
+
+
+class _BodyTracks:
+    """The world's bodies at every trace row, in the bag's frame: where each is (``pose_at``),
+    whether it is there (``present_at``), read at the row's time as trace.csv gives it."""
+
+    def __init__(self, run: BagRun, m: _Messages):
+        self.m, self.bodies = m, run.world.dynamics.bodies
+        t = run.trace["t"].tolist()
+        self.present, self.xy, self.yaw = [], [], []
+        for body in self.bodies:
+            poses = [body.pose_at(time) for time in t]
+            self.present.append([body.present_at(time) for time in t])
+            self.xy.append(run.frame.points_out([[pose.x_m, pose.y_m] for pose in poses]))
+            self.yaw.append(run.frame.yaw_out(np.array([pose.yaw_rad for pose in poses])))
+
+    def markers(self, k: int, ns: int):
+        """Row ``k``'s MarkerArray: each body's box or cylinder standing on the floor, or its
+        deletion while it is not there (a body that has not appeared yet, as a door still open)."""
+        m, T = self.m, self.m.T
+        Marker = T["visualization_msgs/msg/Marker"]
+        markers = []
+        for index, body in enumerate(self.bodies):
+            if not self.present[index][k]:
+                markers.append(m.marker(ns, body.name, index, Marker.DELETE))
+                continue
+            shape = body.shape
+            x, y = self.xy[index][k]
+            markers.append(
+                m.marker(
+                    ns,
+                    body.name,
+                    index,
+                    Marker.ADD,
+                    Marker.CYLINDER if shape.kind == CYLINDER else Marker.CUBE,
+                    pose=m.pose(x, y, float(self.yaw[index][k]), shape.height_m / 2),
+                    scale=(shape.length_m, shape.width_m, shape.height_m),
+                    rgba=UNKNOWN_RGBA if body.kind == "unknown" else MOVING_RGBA,
+                )
+            )
+        return T["visualization_msgs/msg/MarkerArray"](markers=markers)
+
+
+def _scan_messages(sensing: SensingRows, m: _Messages) -> Iterator[tuple[str, int, object]]:
+    """Each scan of scans.npy as a LaserScan in base_scan, at its time."""
+    lidar = sensing.lidar
+    LaserScan = m.T["sensor_msgs/msg/LaserScan"]
+    for time_s, ns, ranges in zip(
+        sensing.scan_times_s.tolist(),
+        stamp_ns(sensing.scan_times_s).tolist(),
+        sensing.scan_ranges_m,
+        strict=True,
+    ):
+        # Where it was taken is the TF's to say (base_scan at that time): the bag's scan is the sensor's own.
+        scan = Scan(
+            time_s=time_s,
+            origin_m=(math.nan, math.nan),
+            yaw_rad=math.nan,
+            angle_min_rad=lidar.angle_min_rad,
+            angle_increment_rad=lidar.angle_increment_rad,
+            range_min_m=lidar.range_min_m,
+            range_max_m=lidar.range_max_m,
+            ranges_m=ranges,
+        )
+        yield (
+            "/scan",
+            ns,
+            LaserScan(header=m.header(ns, SCAN_FRAME), **scan.laser_scan_fields(lidar.period_s)),
+        )
+
+
+def _replan_messages(sensing: SensingRows, m: _Messages) -> Iterator[tuple[str, int, object]]:
+    """At each replan's time, a MarkerArray of every replan so far (a sphere where the robot was,
+    green if it replanned, red if it found no way; a label with the time and the outcome), so that
+    a player seeking into the run, or started late, shows them all."""
+    Marker = m.T["visualization_msgs/msg/Marker"]
+    shown = []
+    for k, mark in enumerate(sensing.replans):
+        ns = int(stamp_ns(mark.t_s))
+        good = mark.outcome == "replanned"
+        shown += [
+            m.marker(
+                ns,
+                "replans",
+                2 * k,
+                Marker.ADD,
+                Marker.SPHERE,
+                pose=m.pose(mark.x_m, mark.y_m, 0.0, REPLAN_MARK_M / 2),
+                scale=(REPLAN_MARK_M,) * 3,
+                rgba=REPLANNED_RGBA if good else FAILED_RGBA,
+            ),
+            m.marker(
+                ns,
+                "replans",
+                2 * k + 1,
+                Marker.ADD,
+                Marker.TEXT_VIEW_FACING,
+                pose=m.pose(mark.x_m, mark.y_m, 0.0, REPLAN_MARK_M + REPLAN_LABEL_M),
+                scale=(0.0, 0.0, REPLAN_LABEL_M),
+                rgba=LABEL_RGBA,
+                text=f"replan {k + 1} at {mark.t_s:.1f} s: {mark.outcome}",
+            ),
+        ]
+        yield "/replans", ns, m.T["visualization_msgs/msg/MarkerArray"](markers=list(shown))
 
 
 def _depth(topic: str) -> int:
@@ -395,7 +780,8 @@ def write_bag(path: str | Path, run: BagRun, storage: str = "mcap", distro: str 
         writer.set_compression(lib["CompressionMode"].STORAGE, lib["CompressionFormat"].ZSTD)
     for key, value in sorted(run.about.items()):
         writer.set_custom_data(key, value)
-    counts = dict.fromkeys((topic for topic, _ in TOPICS), 0)
+    topics = bag_topics(run)
+    counts = dict.fromkeys((topic for topic, _ in topics), 0)
     with writer:
         connections = {
             topic: writer.add_connection(
@@ -404,9 +790,9 @@ def write_bag(path: str | Path, run: BagRun, storage: str = "mcap", distro: str 
                 typestore=store,
                 offered_qos_profiles=[_qos(lib, _depth(topic), topic in LATCHED)],
             )
-            for topic, msgtype in TOPICS
+            for topic, msgtype in topics
         }
-        types = dict(TOPICS)
+        types = dict(topics)
         for topic, ns, message in messages(run, store):
             writer.write(connections[topic], ns, store.serialize_cdr(message, types[topic]))
             counts[topic] += 1

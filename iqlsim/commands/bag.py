@@ -4,8 +4,9 @@ The bag is made by :mod:`sim.bag` (the optional ``ros`` extra) from what the run
 ``sim.json`` (the robot, the frame, which plan or path was driven), ``trace.csv`` (every
 pose, speed, torque and clearance) and the plan or path file ``sim.json`` names (checked by its
 SHA-256), on the world it names (or ``--world``) at the cell size the run drove on (the plan's,
-or sim.json's ``path.cell_size_m``). ``simulate --bag`` and ``run --bag`` write the same bag
-into their ``--out`` as ``bag/`` with the other outputs.
+or sim.json's ``path.cell_size_m``); for a run with sensing (sim.json's ``sensing``) also
+``scans.npy``. ``simulate --bag`` and ``run --bag`` write the same bag into their ``--out`` as
+``bag/`` with the other outputs.
 
 Outputs appear whole or not at all: a bag is written into a temporary sibling of ``--out`` and
 renamed into place, replacing only a folder that holds a bag's files alone. Everything is
@@ -28,7 +29,7 @@ from iqlsim.commands.common import add_world_scale_option
 from iqlsim.errors import UsageError
 
 if TYPE_CHECKING:
-    from iqlsim.sim.bag import BagRun
+    from iqlsim.sim.bag import BagRun, SensingRows
     from iqlsim.sim.config import SimConfig
     from iqlsim.worlds import World
     from iqlsim.worlds.frames import Frame
@@ -43,6 +44,10 @@ MAX_SIM_JSON_BYTES = 64 * 1024 * 1024
 MAX_TRACE_BYTES = 1 << 30
 """A trace of a million rows (the longest run a path allows) is about 150 MB; a GiB is no trace."""
 NOT_A_RUN = "give the --out folder of 'iqlsim simulate' or 'iqlsim run'"
+SCANS_FILE = "scans.npy"
+MAX_SCANS_BYTES = 1 << 34
+"""The longest run (a million trace rows, 33,000 s) scanning with an LMS111 at 50 Hz, 541 beams,
+writes 7 GB; 16 GiB is no scans.npy. It is memory-mapped, not read whole."""
 
 
 def register(subparsers) -> None:
@@ -50,8 +55,9 @@ def register(subparsers) -> None:
         "bag",
         help="a driven run as a rosbag2 (MCAP or sqlite3) for RViz and Foxglove (needs the 'ros' extra)",
         description="Write RUN_DIR (the --out of 'iqlsim simulate' or 'iqlsim run') as a rosbag2: /map, "
-        "/global_costmap/costmap, /plan, /odom, /tf, /tf_static, /joint_states, /clearance and /footprint, "
-        "stamped with the simulated time (docs/ros.md). Needs the optional 'ros' extra: "
+        "/global_costmap/costmap, /plan, /odom, /tf, /tf_static, /joint_states, /clearance and /footprint; "
+        "/scan and /replans for a run with sensing ('run --replan'), /moving_obstacles and /clearance_moving "
+        "on a world with moving bodies; stamped with the simulated time (docs/ros.md). Needs the optional 'ros' extra: "
         'pip install "iqlsim[ros]"; no ROS installation.',
     )
     bag.add_argument(
@@ -294,13 +300,70 @@ def read_run(run_dir: Path, args: argparse.Namespace) -> BagRun:
             f"{document['frame'].get('grid_origin')}, but world '{world.name}' ({world.source}) is in "
             f"{frame.frame_id!r} at {[frame.x_m, frame.y_m, frame.yaw_rad]}: give the world it drove on with --world"
         )
-    return bag_run(world, frame, waypoints, config, trace)
+    return bag_run(
+        world, frame, waypoints, config, trace, sensing=bag_sensing(document, None, run_dir, trace)
+    )
 
 
-def bag_run(world: World, frame: Frame, waypoints_grid_m, config: SimConfig, trace) -> BagRun:
+def load_scans(source: Path | bytes, name: str):
+    """scans.npy as a numpy array: the file ``source`` (memory-mapped) or its bytes; a file that
+    is not there, not a regular file, too large or not an .npy array is a :class:`SimError`
+    naming ``name`` and the fix. Its shape and values are :func:`sim.bag.parse_scans`'s to check."""
+    import io
+    import stat
+
+    import numpy as np
+
+    from iqlsim.sim.bag import SCANS_FIX
+    from iqlsim.sim.errors import SimError
+    from iqlsim.worlds.inputs import file_kind
+
+    if isinstance(source, Path):
+        try:
+            info = os.stat(source)
+        except FileNotFoundError:
+            raise SimError(
+                f"{name}: no such file, but sim.json records a run with sensing, whose scans "
+                f"'iqlsim run --replan' writes beside it: put it back, or run it again"
+            ) from None
+        except OSError as exc:
+            raise SimError(f"{name}: cannot be read ({exc.strerror}) ({SCANS_FIX})") from None
+        if not stat.S_ISREG(info.st_mode):
+            raise SimError(f"{name} is {file_kind(info.st_mode)}, not a scans.npy file ({SCANS_FIX})")
+        if info.st_size > MAX_SCANS_BYTES:
+            raise SimError(f"{name} is {info.st_size:,} bytes, more than any run's scans ({SCANS_FIX})")
+    try:
+        if isinstance(source, Path):
+            return np.load(source, mmap_mode="r", allow_pickle=False)
+        return np.load(io.BytesIO(source), allow_pickle=False)
+    except (ValueError, EOFError, OSError):  # pickled, truncated, empty, or no .npy at all
+        raise SimError(
+            f"{name}: not a NumPy .npy array (damaged, or another kind of file) ({SCANS_FIX})"
+        ) from None
+
+
+def bag_sensing(document: dict, scans_npy: bytes | None, run_dir: Path, trace) -> SensingRows | None:
+    """The sensing of a run for its bag (:class:`sim.bag.SensingRows`), None for a run without:
+    sim.json's ``sensing`` (``document``) and its scans, ``scans_npy`` (the bytes ``simulate``
+    is about to write) or, when None, ``run_dir``'s scans.npy; every fault one line."""
+    if "sensing" not in document:
+        return None
+    from iqlsim.sim.bag import sensing_rows
+
+    path = Path(run_dir) / SCANS_FILE
+    table = load_scans(path if scans_npy is None else scans_npy, str(path))
+    return sensing_rows(
+        document["sensing"], table, str(Path(run_dir) / "sim.json"), str(path), float(trace["t"][-1])
+    )
+
+
+def bag_run(
+    world: World, frame: Frame, waypoints_grid_m, config: SimConfig, trace, sensing: SensingRows | None = None
+) -> BagRun:
     """A :class:`sim.bag.BagRun` of a run: the waypoints (in the grid's frame, as plans and
-    paths hold them) put in the run's frame, and what the bag's custom data records (nothing
-    that names a place on this machine, so that the same run gives the same bytes anywhere)."""
+    paths hold them) and any replans' positions put in the run's frame, and what the bag's
+    custom data records (nothing that names a place on this machine, so that the same run gives
+    the same bytes anywhere)."""
     from iqlsim.sim.bag import BagRun
 
     about = {
@@ -310,7 +373,11 @@ def bag_run(world: World, frame: Frame, waypoints_grid_m, config: SimConfig, tra
         "iqlsim.frame": frame.frame_id,
         "iqlsim.grid_origin": json.dumps([frame.x_m, frame.y_m, frame.yaw_rad]),
     }
-    return BagRun(world, frame, frame.points_out(waypoints_grid_m), config, trace, about)
+    if sensing is not None:
+        about["iqlsim.replan"] = sensing.mode
+        about["iqlsim.lidar"] = sensing.lidar.model
+        sensing = sensing.in_frame(frame)
+    return BagRun(world, frame, frame.points_out(waypoints_grid_m), config, trace, about, sensing)
 
 
 # -- writing ------------------------------------------------------------------------------------
