@@ -34,8 +34,8 @@ import numpy as np
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.model import build_model
 from iqlsim.planner.reference import reference_path
+from iqlsim.replan import LearnerPlanner, online_planner
 from iqlsim.sim.fit import robot_world
-from iqlsim.sim.replan import LearnerPlanner, online_planner
 from iqlsim.sim.robots import resolve_robot
 from iqlsim.worlds import resolve_world
 from iqlsim.worlds.generate import random_world
@@ -119,7 +119,11 @@ def main() -> None:
                 baseline = median
             cells = result.cells
             blocked = cells is not None and any(changed.obstacles[y, x] for x, y in cells)
-            path = "none" if cells is None else f"{len(cells)} cells" + (" (through the block!)" if blocked else "")
+            path = (
+                "none"
+                if cells is None
+                else f"{len(cells)} cells" + (" (through the block!)" if blocked else "")
+            )
             rows.append((algo, first_s, median, path))
         for algo, first_s, median, path in rows:
             ratio = f"{median / baseline:10.1f}" if baseline else f"{'-':>10}"

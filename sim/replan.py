@@ -7,7 +7,9 @@ inflates what it holds occupied by the robot's clearance). The *trigger* is the 
 path still to drive, sampled every half cell up to ``lookahead_m`` from the robot, crossing a
 cell the belief's configuration space blocks (the robot's own cell aside: nothing can be
 planned round from inside it). The *replan* starts from the robot's cell (or, when that is
-blocked, the free neighbour nearest the robot) on the belief:
+blocked, the free neighbour nearest the robot) on the belief, with the planner it was given
+(an object whose ``plan(world)`` gives a :class:`Replanned`: :mod:`iqlsim.replan` has them,
+since sim/ does not import the planner):
 
 * an exact reference (``shortest``, ``optimal``) is solved again on the belief: the classical
   baseline, a fresh search every time;
@@ -37,19 +39,24 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
-from iqlsim.core.bounds import Bound, field_bound
-from iqlsim.core.bounds import option as _opt
-from iqlsim.sim.errors import SimError
-from iqlsim.sim.lidar import Lidar, LidarConfig, lidar_for_robot, resolve_sensor
+from iqlsim.sim.lidar import Lidar
+from iqlsim.sim.replan_config import REPLAN_MODES, SAFETY_MODES, ReplanConfig, ReplanError
 from iqlsim.worlds import World
 from iqlsim.worlds.belief import Belief
 
-REPLAN_MODES = ("off", "none", "replan")
-SAFETY_MODES = ("off", "stop")
+__all__ = [
+    "REPLAN_MODES",
+    "SAFETY_MODES",
+    "ReplanConfig",
+    "ReplanError",
+    "Replanned",
+    "Sensing",
+    "cells_ahead",
+]
+
 #: The forward cone the safety layer watches, either side of the heading (radians).
 SAFETY_HALF_ANGLE_RAD = math.radians(60.0)
 #: A return this far beyond its range (plus four of the noise's sd: a range read short) is looked
@@ -58,79 +65,7 @@ SAFETY_HALF_ANGLE_RAD = math.radians(60.0)
 WALL_PROBE_M = 0.02
 
 
-class ReplanError(SimError):
-    """A sensing or replanning option that cannot be used; the message names it and the fix."""
-
-
-@dataclass(frozen=True)
-class ReplanConfig:
-    """Sensing and online replanning (docs/replanning.md)."""
-
-    replan: Literal["off", "none", "replan"] = _opt(
-        "off",
-        "off: no sensor (the static run); none: sense and record what blocks the way, never replan; "
-        "replan: replan from the robot's cell when the belief blocks the way ahead",
-    )
-    lidar: str = _opt("", "the LiDAR preset (lds01, lds02, lms111, ust10lx, utm30lx; default: the robot's)")
-    lidar_seed: int = _opt(
-        0, "seed of the LiDAR's range noise", Bound(0, 2**63 - 1, "numpy's seeds are whole numbers", whole=True)
-    )
-    lookahead_m: float = _opt(
-        2.0,
-        "how far along the path ahead a blocked cell triggers a replan (m)",
-        Bound(0.05, 100.0, "within the sensors' 3.5-30 m reach; a replan needs some path ahead", low_open=False),
-    )
-    replan_episodes: int = _opt(
-        300,
-        "a learner's episode budget for each replan (warm-started from its Q-table)",
-        Bound(1, 100_000, "a replan is meant to be quick; the first plan has the full budget", whole=True),
-    )
-    replan_interval_s: float = _opt(
-        0.5,
-        "the least time between two replans (s)",
-        Bound(0.0, 60.0, "a few scans; 0 replans at any scan that triggers"),
-    )
-    safety: Literal["off", "stop"] = _opt(
-        "off", "stop: stop while a return off the map lies ahead within the footprint plus safety_margin_m"
-    )
-    safety_margin_m: float = _opt(
-        0.15,
-        "the safety layer's margin beyond the footprint (m)",
-        Bound(0.0, 5.0, "stopping distance at the robots' speeds is centimetres; metres would never move"),
-    )
-
-    def validate(self) -> ReplanConfig:
-        for item in dataclasses.fields(self):
-            bound = field_bound(item)
-            if bound is not None:
-                message = bound.message(f"--{item.name.replace('_', '-')}", getattr(self, item.name))
-                if message:
-                    raise ReplanError(message)
-        if self.replan not in REPLAN_MODES:
-            raise ReplanError(f"--replan {self.replan!r}: choose one of {', '.join(REPLAN_MODES)}")
-        if self.safety not in SAFETY_MODES:
-            raise ReplanError(f"--safety {self.safety!r}: choose one of {', '.join(SAFETY_MODES)}")
-        if self.lidar:
-            try:
-                resolve_sensor(self.lidar)
-            except SimError as exc:
-                raise ReplanError(f"--{exc}") from None
-        if self.safety != "off" and self.replan == "off":
-            raise ReplanError("--safety needs the LiDAR: give --replan none or --replan replan with it")
-        return self
-
-    @property
-    def sensing(self) -> bool:
-        return self.replan != "off"
-
-    def lidar_config(self, robot: str) -> LidarConfig:
-        return resolve_sensor(self.lidar) if self.lidar else lidar_for_robot(robot)
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-
-# -- planners that plan again --------------------------------------------------------------------
+# -- what a planner gives back -----------------------------------------------------------------
 @dataclass(frozen=True)
 class Replanned:
     """What one planning call gave: the cells (None: no path) and the work it took."""
@@ -138,52 +73,6 @@ class Replanned:
     cells: tuple[tuple[int, int], ...] | None
     episodes: int = 0
     steps: int = 0
-
-
-class ReferencePlanner:
-    """An exact reference, solved again from scratch on every belief."""
-
-    def __init__(self, algo: str, planner_config):
-        self.algo, self.config = algo, planner_config.validate()
-
-    def plan(self, world: World) -> Replanned:
-        from iqlsim.planner.model import build_model
-        from iqlsim.planner.reference import reference_path
-
-        cells = reference_path(build_model(world, self.config), self.algo)
-        return Replanned(tuple(cells) or None)
-
-
-class LearnerPlanner:
-    """A learner that keeps its Q-table between plans: the first trains as ``iqlsim plan`` does,
-    each later one trains on the new map from the table it has, within ``episodes``."""
-
-    def __init__(self, algo: str, seed: int, planner_config, episodes: int):
-        self.algo, self.seed, self.config = algo, seed, planner_config.validate()
-        self.episodes = episodes
-        self.q: np.ndarray | None = None
-
-    def plan(self, world: World) -> Replanned:
-        from iqlsim.planner.model import build_model
-        from iqlsim.planner.train import RunSpec, train_run_with_q
-
-        config = self.config
-        if self.q is not None:
-            config = dataclasses.replace(config, max_episodes=self.episodes)
-        result, self.q = train_run_with_q(
-            RunSpec(build_model(world, config), self.algo, self.seed), initial_q=self.q
-        )
-        return Replanned(result.path_cells, result.episodes_trained, result.total_steps)
-
-
-def online_planner(algo: str, seed: int, planner_config, episodes: int):
-    from iqlsim.planner.config import REFERENCES
-    from iqlsim.planner.plan import check_algorithm
-
-    check_algorithm(algo)
-    if algo in REFERENCES:
-        return ReferencePlanner(algo, planner_config)
-    return LearnerPlanner(algo, seed, planner_config, episodes)
 
 
 # -- the run's sensing ---------------------------------------------------------------------------
@@ -244,6 +133,7 @@ class Sensing:
         self.lidar: Lidar | None = None
         self.scan_times: list[float] = []
         self.scan_ranges: list[np.ndarray] = []
+        self.scan_poses: list[tuple[float, float, float]] = []  # each scan's sensor x, y and heading
         self.last_hits: np.ndarray | None = None
         self.replans: list[dict] = []
         self.triggers: list[dict] = []  # what blocked the way, in every mode
@@ -276,6 +166,7 @@ class Sensing:
         scan = self.lidar.scan(state.x_m, state.y_m, state.yaw_rad, t)
         self.scan_times.append(t)
         self.scan_ranges.append(scan.ranges_m)
+        self.scan_poses.append((*scan.origin_m, scan.yaw_rad))
         hit = scan.hit
         points = scan.points_m()[hit]
         self.last_hits = points
@@ -285,7 +176,11 @@ class Sensing:
         snapshot = self.belief.snapshot()
         blocked = snapshot.blocked
         here = _cell(self.world, state.x_m, state.y_m)
-        ahead = [cell for cell in cells_ahead(self.world, state.x_m, state.y_m, env.path_ahead, self.config.lookahead_m) if cell != here]
+        ahead = [
+            cell
+            for cell in cells_ahead(self.world, state.x_m, state.y_m, env.path_ahead, self.config.lookahead_m)
+            if cell != here
+        ]
         closed = next((cell for cell in ahead if blocked[cell[1], cell[0]]), None)
         if closed is None:
             self._blocked_before = False
@@ -343,7 +238,13 @@ class Sensing:
         self._last_replan_s = t
         blocked = snapshot.blocked
         goal = self.world.goal
-        record = {"t_s": t, "x_m": state.x_m, "y_m": state.y_m, "trigger_cell": list(closed), "from_cell": None}
+        record = {
+            "t_s": t,
+            "x_m": state.x_m,
+            "y_m": state.y_m,
+            "trigger_cell": list(closed),
+            "from_cell": None,
+        }
         start = self._start_cell(blocked, here, state)
         if blocked[goal[1], goal[0]]:
             outcome = "goal_blocked"
@@ -382,13 +283,39 @@ class Sensing:
         for dy in (-1, 0, 1):
             for dx in (-1, 0, 1):
                 x, y = x0 + dx, y0 + dy
-                if (dx or dy) and 0 <= x < self.world.width and 0 <= y < self.world.height and not blocked[y, x]:
+                if (
+                    (dx or dy)
+                    and 0 <= x < self.world.width
+                    and 0 <= y < self.world.height
+                    and not blocked[y, x]
+                ):
                     cx, cy = self.world.cell_centre_m(x, y)
                     options.append((math.hypot(cx - state.x_m, cy - state.y_m), y, x))
         if not options:
             return None
         _, y, x = min(options)
         return x, y
+
+    def hits_at(self, t_s: float) -> np.ndarray | None:
+        """The return points (M, 2) of the latest scan at or before ``t_s``, None before the first
+        (the video draws them frame by frame)."""
+        k = int(np.searchsorted(np.asarray(self.scan_times), t_s + 1e-9)) - 1
+        if k < 0:
+            return None
+        x, y, yaw = self.scan_poses[k]
+        config = self.lidar_config
+        ranges = self.scan_ranges[k]
+        angles = yaw + config.angle_min_rad + np.arange(len(ranges)) * config.angle_increment_rad
+        hit = np.isfinite(ranges)
+        return np.column_stack([x + ranges[hit] * np.cos(angles[hit]), y + ranges[hit] * np.sin(angles[hit])])
+
+    def marks(self) -> dict:
+        """What the pictures draw of the sensing (sim.render's snapshots and encode_video): where
+        the robot replanned, its later paths, and the last scan's returns."""
+        return {
+            "replans": [(r["x_m"], r["y_m"]) for r in self.replans if r["outcome"] == "replanned"],
+            "replanned_paths": list(self.paths),
+        }
 
     def document(self) -> dict:
         """sim.json's ``sensing`` object: the options, the sensor, and every trigger, replan and

@@ -272,11 +272,6 @@ def test_the_same_run_gives_the_same_bytes(door_run, tmp_path):
     assert again.read_bytes() == mcap_file.read_bytes()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="iqlsim/commands/simulate.py's --bag does not give bag_run the run's sensing "
-    "(bag_sensing(document, encoded['scans.npy'], out_dir, trace)): its bag lacks /scan and /replans",
-)
 def test_run_bag_is_iqlsim_bag_for_a_run_with_sensing(door_run):
     run, bag, _ = door_run
     assert (run / "bag" / "bag.mcap").read_bytes() == (bag / "bag.mcap").read_bytes()

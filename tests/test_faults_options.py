@@ -22,6 +22,7 @@ from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.protocols import PROTOCOLS, protocol_config
 from iqlsim.sim.config import SimConfig
 from iqlsim.sim.errors import SimError
+from iqlsim.sim.replan_config import ReplanConfig
 from iqlsim.sim.robots import resolve_robot, robot_names
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,8 +44,8 @@ def _numeric_fields(cls):
     return [item for item in dataclasses.fields(cls) if hints[item.name] in (int, float)]
 
 
-@pytest.mark.parametrize("cls", [PlannerConfig, SimConfig])
-def test_every_number_of_both_configs_declares_its_range(cls):
+@pytest.mark.parametrize("cls", [PlannerConfig, SimConfig, ReplanConfig])
+def test_every_number_of_the_configs_declares_its_range(cls):
     missing = [item.name for item in _numeric_fields(cls) if field_bound(item) is None]
     assert missing == []
 
@@ -57,7 +58,10 @@ def test_every_default_preset_and_protocol_lies_in_its_ranges():
     SimConfig().validate()
 
 
-@pytest.mark.parametrize(("cls", "doc"), [(PlannerConfig, "planner.md"), (SimConfig, "simulation.md")])
+@pytest.mark.parametrize(
+    ("cls", "doc"),
+    [(PlannerConfig, "planner.md"), (SimConfig, "simulation.md"), (ReplanConfig, "replanning.md")],
+)
 def test_the_docs_list_every_range_as_the_code_declares_it(cls, doc):
     assert bounds_table(cls) in (ROOT / "docs" / doc).read_text(encoding="utf-8")
 
@@ -73,6 +77,8 @@ def _option_cases():
         yield pytest.param(["simulate", "--plan", "plan.json"], item, id=f"simulate-{item.name}")
     for item in _numeric_fields(PlannerConfig):
         yield pytest.param(["plan", "--world", "two_walls", "--algo", "iql"], item, id=f"plan-{item.name}")
+    for item in _numeric_fields(ReplanConfig):
+        yield pytest.param(["run", "--world", "two_walls", "--algo", "iql"], item, id=f"run-{item.name}")
 
 
 @pytest.mark.parametrize(("command", "item"), list(_option_cases()))

@@ -13,8 +13,9 @@ import pytest
 
 from iqlsim.planner.config import PlannerConfig
 from iqlsim.planner.plan import plan
+from iqlsim.replan import online_planner
 from iqlsim.sim.fit import robot_world
-from iqlsim.sim.replan import ReplanConfig, ReplanError, Sensing, cells_ahead, online_planner
+from iqlsim.sim.replan import ReplanConfig, ReplanError, Sensing, cells_ahead
 from iqlsim.sim.robots import resolve_robot
 from iqlsim.sim.runner import simulate
 from iqlsim.worlds import resolve_world
@@ -22,7 +23,7 @@ from iqlsim.worlds import resolve_world
 BURGER = resolve_robot("burger").config()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _first_plan(world_name: str, algo: str):
     world = resolve_world(world_name)
     planner = online_planner(algo, 0, PlannerConfig(), ReplanConfig().replan_episodes)
@@ -146,8 +147,19 @@ def _iqlsim(*args, cwd):
 def test_run_replan_writes_the_sensing_record_and_the_scans(tmp_path):
     out = tmp_path / "run"
     done = _iqlsim(
-        "run", "--world", "two_walls_door", "--algo", "shortest", "--robot", "burger", "--out", str(out),
-        "--replan", "replan", "--quiet", cwd=tmp_path,
+        "run",
+        "--world",
+        "two_walls_door",
+        "--algo",
+        "shortest",
+        "--robot",
+        "burger",
+        "--out",
+        str(out),
+        "--replan",
+        "replan",
+        "--quiet",
+        cwd=tmp_path,
     )
     assert done.returncode == 0, done.stderr
     document = json.loads((out / "sim.json").read_text())
@@ -163,7 +175,16 @@ def test_run_replan_writes_the_sensing_record_and_the_scans(tmp_path):
 def test_a_run_without_replan_writes_nothing_new(tmp_path):
     out = tmp_path / "run"
     done = _iqlsim(
-        "run", "--world", "two_walls", "--algo", "shortest", "--robot", "burger", "--out", str(out), "--quiet",
+        "run",
+        "--world",
+        "two_walls",
+        "--algo",
+        "shortest",
+        "--robot",
+        "burger",
+        "--out",
+        str(out),
+        "--quiet",
         cwd=tmp_path,
     )
     assert done.returncode == 0, done.stderr
@@ -173,7 +194,15 @@ def test_a_run_without_replan_writes_nothing_new(tmp_path):
 
 def test_a_bad_replan_option_on_the_command_line_is_one_line_and_exit_2(tmp_path):
     done = _iqlsim(
-        "run", "--world", "two_walls", "--algo", "shortest", "--out", str(tmp_path / "x"), "--safety", "stop",
+        "run",
+        "--world",
+        "two_walls",
+        "--algo",
+        "shortest",
+        "--out",
+        str(tmp_path / "x"),
+        "--safety",
+        "stop",
         cwd=tmp_path,
     )
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr

@@ -136,7 +136,7 @@ def register(subparsers) -> None:
     add_world_scale_option(run)
     add_plan_options(run)
     add_options(run, SimConfig)
-    from iqlsim.sim.replan import ReplanConfig
+    from iqlsim.sim.replan_config import ReplanConfig
 
     add_options(run, ReplanConfig)
     run.set_defaults(func=run_plan_and_simulate)
@@ -182,7 +182,11 @@ def simulate_to_dir(
         check_run_bag(out_dir)
     with CountProgress(command, "driving in pybullet", None, "s simulated", quiet) as driving:
         run = simulate(
-            world, plan.waypoints_m, config, on_time=lambda seconds: driving.set(int(seconds)), sensing=sensing
+            world,
+            plan.waypoints_m,
+            config,
+            on_time=lambda seconds: driving.set(int(seconds)),
+            sensing=sensing,
         )
     frame = world_frame(world)  # what the outputs' coordinates are measured in
     document = {
@@ -198,7 +202,16 @@ def simulate_to_dir(
         document["sensing"] = sensing.document()
     # Everything is made in memory first: a failure while rendering writes nothing.
     caption = snapshot_caption(world, plan, config, document)
-    images = snapshots(world, config, plan.waypoints_m, run.trace, caption)
+    marks = {} if sensing is None else sensing.marks()
+    images = snapshots(
+        world,
+        config,
+        plan.waypoints_m,
+        run.trace,
+        caption,
+        **marks,
+        **({} if sensing is None else {"scan_hits": sensing.last_hits}),
+    )
     encoded = {
         "sim.json": dumps_json(document).encode("utf-8"),
         "trace.csv": run.trace.to_csv(frame).encode("utf-8"),
@@ -212,14 +225,27 @@ def simulate_to_dir(
         "clearance.png": clearance_figure(run.trace, config, caption[:2]),
     }
     if bag:  # made from trace.csv's own text, so that 'iqlsim bag' on this folder gives the same bytes
-        from iqlsim.commands.bag import bag_files, bag_run
+        import json
+
+        from iqlsim.commands.bag import bag_files, bag_run, bag_sensing
         from iqlsim.sim.bag import parse_trace_csv
 
         trace = parse_trace_csv(encoded["trace.csv"].decode("utf-8"), str(out_dir / "trace.csv"))
-        encoded.update(bag_files(bag_run(world, frame, plan.waypoints_m, config, trace)))
+        # sim.json and scans.npy as they are about to be written, as 'iqlsim bag' would read them.
+        written = json.loads(encoded["sim.json"])
+        scans = bag_sensing(written, encoded.get("scans.npy"), out_dir, trace)
+        encoded.update(bag_files(bag_run(world, frame, plan.waypoints_m, config, trace, sensing=scans)))
     if video:
         with CountProgress(command, f"drawing {VIDEO_FILE}", None, "frames", quiet) as frames:
-            encoded[VIDEO_FILE] = encode_video(world, config, plan.waypoints_m, run.trace, frames.set)
+            encoded[VIDEO_FILE] = encode_video(
+                world,
+                config,
+                plan.waypoints_m,
+                run.trace,
+                frames.set,
+                **marks,
+                **({} if sensing is None else {"scan_hits_at": sensing.hits_at}),
+            )
     for name, figure in figures.items():
         encoded.update(figure_files(name, encode_figure(figure)))
     # One set: a late failure (a full disk) never leaves a new sim.json beside an old trace.csv.
@@ -445,7 +471,7 @@ def run_plan_and_simulate(args: argparse.Namespace) -> int:
 
 def _replan_config(args: argparse.Namespace):
     from iqlsim.options import from_args
-    from iqlsim.sim.replan import ReplanConfig, ReplanError
+    from iqlsim.sim.replan_config import ReplanConfig, ReplanError
 
     try:
         return from_args(ReplanConfig, args).validate()
@@ -457,13 +483,16 @@ def _sensing(world, config, replan_config, args, planner_config, plan):
     """The run's :class:`sim.replan.Sensing`; with ``--replan replan`` its planner, holding the
     first plan: a learner trains it again, as plan.json was made, to keep its Q-table (the same
     path, checked)."""
+    from iqlsim.replan import online_planner
     from iqlsim.sim.fit import robot_world
-    from iqlsim.sim.replan import Sensing, online_planner
+    from iqlsim.sim.replan import Sensing
 
     planner = None
     if replan_config.replan == "replan":
         planner = online_planner(args.algo, args.seed, planner_config, replan_config.replan_episodes)
         first = planner.plan(robot_world(world, config))
         if tuple(map(tuple, plan.waypoints)) != tuple(first.cells or ()):
-            raise RuntimeError(f"the replanner's first plan differs from plan.json's ({args.algo}, seed {args.seed})")
+            raise RuntimeError(
+                f"the replanner's first plan differs from plan.json's ({args.algo}, seed {args.seed})"
+            )
     return Sensing(world, config, replan_config, planner)
