@@ -190,10 +190,53 @@ def _centres(world: World, run: dict) -> np.ndarray | None:
     return np.array([world.cell_centre_m(x, y) for x, y in cells], dtype=float).reshape(-1, 2)
 
 
-def simulate_run(world: World, run: dict, config: SimConfig) -> dict:
+def simulate_run(
+    world: World, run: dict, config: SimConfig, replan: dict | None = None, planner_config=None
+) -> dict:
     """The physics dict of one run (a ``results.json`` run with its ``waypoints`` cells) driven
-    on ``world`` by the robot of ``config``, in this process."""
-    return _simulate_one((world, _centres(world, run), config))
+    on ``world`` by the robot of ``config``, in this process. ``replan`` (the fields of
+    :class:`sim.replan_config.ReplanConfig`; None or empty: no sensing) gives the robot its LiDAR
+    and, in mode ``replan``, the run's own planner to replan with, trained again as the run was
+    (``planner_config``, the run's) to hold its Q-table (docs/replanning.md)."""
+    centres = _centres(world, run)
+    if not replan or centres is None or len(centres) < 2:
+        return _simulate_one((world, centres, config))
+    return _simulate_one((world, centres, config), _sensing_for(world, run, config, replan, planner_config))
+
+
+def _sensing_for(world: World, run: dict, config: SimConfig, replan: dict, planner_config):
+    from iqlsim.replan import online_planner
+    from iqlsim.sim.fit import robot_world
+    from iqlsim.sim.replan import ReplanConfig, Sensing
+
+    options = ReplanConfig(**replan).validate()
+    planner = None
+    if options.replan == "replan":
+        planner = online_planner(run["algo"], run["seed"], planner_config, options.replan_episodes)
+        first = planner.plan(robot_world(world, config))
+        if [list(cell) for cell in first.cells or ()] != [list(cell) for cell in run.get("waypoints") or ()]:
+            raise RuntimeError(
+                f"the replanner's first plan differs from the run's ({run['algo']}, seed {run['seed']})"
+            )
+    return Sensing(world, config, options, planner)
+
+
+def sensing_summary(sensing) -> dict:
+    """What a run's physics dict keeps of its sensing (no wall times: a record is the same on every
+    machine): how many scans, triggers, replans by outcome, stops and holds."""
+    document = sensing.document()
+    outcomes: dict[str, int] = {}
+    for record in document["replans"]:
+        outcomes[record["outcome"]] = outcomes.get(record["outcome"], 0) + 1
+    return {
+        "mode": document["config"]["replan"],
+        "scans": document["scans"],
+        "triggers": len(document["triggers"]),
+        "first_trigger_s": document["triggers"][0]["t_s"] if document["triggers"] else None,
+        "replan_outcomes": dict(sorted(outcomes.items())),
+        "stops": len(document["stops"]),
+        "holds": len(document["holds"]),
+    }
 
 
 def simulate_path(world: World, waypoints_m: np.ndarray, config: SimConfig) -> dict:
@@ -201,19 +244,23 @@ def simulate_path(world: World, waypoints_m: np.ndarray, config: SimConfig) -> d
     return _simulate_one((world, waypoints_m, config))
 
 
-def _simulate_one(task: tuple[World, np.ndarray | None, SimConfig]) -> dict:
-    """One run in this process, with a physics client of its own (workers share nothing)."""
+def _simulate_one(task: tuple[World, np.ndarray | None, SimConfig], sensing=None) -> dict:
+    """One run in this process, with a physics client of its own (workers share nothing);
+    ``sensing`` a :class:`sim.replan.Sensing` for this run, or None."""
     from iqlsim.sim.runner import simulate
 
     world, waypoints_m, config = task
     if waypoints_m is None or len(waypoints_m) < 2:
         return _no_path()
-    run = simulate(world, waypoints_m, config)
+    run = simulate(world, waypoints_m, config, sensing=sensing)
     physics = run.result.to_dict()
     rows = sorted(set(range(0, len(run.trace), PATH_EVERY_ROWS)) | {len(run.trace) - 1})
     physics["driven_path_m"] = [
         [round(float(run.trace.x[k]), 4), round(float(run.trace.y[k]), 4)] for k in rows
     ]
+    if sensing is not None:
+        physics["replans"] = sensing.document()["replanned"]
+        physics["sensing"] = sensing_summary(sensing)
     return physics
 
 

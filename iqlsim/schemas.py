@@ -49,9 +49,10 @@ from iqlsim.planner.protocols import PROTOCOLS
 from iqlsim.sim import robots
 from iqlsim.sim.config import SIM_CELL_SIZE_RANGE_M, SimConfig
 from iqlsim.sim.fit import FIT
+from iqlsim.sim.replan_config import ReplanConfig
 from iqlsim.sweep import sweep_file
 from iqlsim.worlds import schema as world_schema_module
-from iqlsim.worlds.limits import CELL_SIZE_RANGE_M
+from iqlsim.worlds.limits import CELL_SIZE_RANGE_M, OBSTACLE_SPEED, WALKER_COUNT
 
 DRAFT = world_schema_module.DRAFT
 ROBOT_SCHEMA_PATH = Path("docs") / "schema" / "robot.schema.json"
@@ -225,6 +226,11 @@ def sweep_keys() -> dict[str, dict[str, Any]]:
             PlannerConfig, sweep_file.PLANNER_EXCLUDED, "PlannerConfig options set on top of each protocol"
         ),
         "sim": _options(SimConfig, sweep_file.SIM_EXCLUDED, "SimConfig options set on top of each robot"),
+        "replan": _options(
+            ReplanConfig,
+            (),
+            "sensing and online replanning for every drive (needs simulate; docs/replanning.md)",
+        ),
     }
 
 
@@ -254,6 +260,36 @@ def map_keys() -> dict[str, dict[str, Any]]:
             ],
         },
         "cell_size": _cell_size("metres a cell of the imported ros map (ros only)", [CELL_SIZE_RANGE_M]),
+        "walkers": {
+            "type": "object",
+            "description": "seeded random walkers: each problem once per walker seed, named NAME-wK",
+            "properties": {
+                "count": {
+                    "type": "integer",
+                    **WALKER_COUNT.json_schema(),
+                    "description": "walkers a scenario",
+                },
+                "speed": {
+                    "type": "number",
+                    **OBSTACLE_SPEED.json_schema(),
+                    "description": "their speed (m/s)",
+                },
+                "seeds": {
+                    "type": "integer",
+                    "minimum": 1,
+                    "maximum": sweep_file.MAX_WALKER_SCENARIOS,
+                    "description": "scenarios: walker seeds first_seed to first_seed + seeds - 1",
+                },
+                "first_seed": {
+                    "type": "integer",
+                    "minimum": 0,
+                    "maximum": 2**32 - 1,
+                    "description": "default 0",
+                },
+            },
+            "required": ["count", "speed", "seeds"],
+            "additionalProperties": False,
+        },
     }
 
 

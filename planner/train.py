@@ -374,7 +374,9 @@ def train_run_with_q(
     starts = episode_starts.draw(n_starts)
 
     if initial_q is not None and initial_q.shape != tables.initial_q.shape:
-        raise ValueError(f"a warm start needs a Q-table of shape {tables.initial_q.shape}, got {initial_q.shape}")
+        raise ValueError(
+            f"a warm start needs a Q-table of shape {tables.initial_q.shape}, got {initial_q.shape}"
+        )
     q = (tables.initial_q if initial_q is None else _c(initial_q, np.float64)).copy()
     updates = np.zeros(q.shape, dtype=np.int64)
     carry = kernel.new_carry()

@@ -82,7 +82,7 @@ class ReplanConfig:
             except SimError as exc:
                 raise ReplanError(f"--{exc}") from None
         if self.safety != "off" and self.replan == "off":
-            raise ReplanError("--safety needs the LiDAR: give --replan none or --replan replan with it")
+            raise ReplanError("--safety stop needs the LiDAR: add --replan none or --replan replan")
         return self
 
     @property

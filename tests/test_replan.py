@@ -128,7 +128,7 @@ def test_the_way_ahead_is_sampled_along_the_path_up_to_the_lookahead():
         ({"lookahead_m": 0.0}, "--lookahead-m 0.0: must be in [0.05, 100]"),
         ({"replan_episodes": 0}, "--replan-episodes 0: must be a whole number from 1"),
         ({"lidar": "velodyne"}, "'velodyne': no such sensor"),
-        ({"safety": "stop"}, "--safety needs the LiDAR"),
+        ({"safety": "stop"}, "--safety stop needs the LiDAR"),
         ({"replan": "sometimes"}, "--replan 'sometimes'"),
     ],
 )
@@ -206,4 +206,4 @@ def test_a_bad_replan_option_on_the_command_line_is_one_line_and_exit_2(tmp_path
         cwd=tmp_path,
     )
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
-    assert "--safety needs the LiDAR" in done.stderr and not (tmp_path / "x").exists()
+    assert "--safety stop needs the LiDAR" in done.stderr and not (tmp_path / "x").exists()

@@ -70,6 +70,9 @@ class RunTask:
     extra: dict[str, Any]
     defines: dict[str, Any] | None = dataclasses.field(default=None, compare=False, repr=False)
     """:func:`definition`, computed once when the sweep is expanded."""
+    #: The sweep's ``replan:`` options (sim.replan_config.ReplanConfig's fields) each drive runs
+    #: with; None: the static physics.
+    replan: dict[str, Any] | None = None
 
     @property
     def label(self) -> str:
@@ -77,7 +80,8 @@ class RunTask:
 
 
 def world_digest(world: World) -> str:
-    """What a world is, as far as a run can tell: its grid, endpoints, cell size, name and frame."""
+    """What a world is, as far as a run can tell: its grid, endpoints, cell size, name and frame,
+    and its moving and unknown bodies."""
     digest = hashlib.sha256()
     head = {
         "name": world.name,
@@ -89,6 +93,8 @@ def world_digest(world: World) -> str:
     }
     digest.update(json.dumps(head, sort_keys=True).encode())
     digest.update(np.ascontiguousarray(world.obstacles, dtype=np.bool_).tobytes())
+    if not world.dynamics.empty:  # (a static world's digest is what it was before bodies existed)
+        digest.update(json.dumps(world.dynamics.document(), sort_keys=True).encode())
     return digest.hexdigest()
 
 
@@ -115,6 +121,7 @@ def definition(task: RunTask, digest=world_digest) -> dict[str, Any]:
         "drives": [
             {"robot": _robot_definition(robot), "world": digest(drive)} for robot, drive in task.drives
         ],
+        **({} if task.replan is None else {"replan": dict(task.replan)}),
     }
 
 
@@ -142,7 +149,7 @@ def _load_problems(spec: SweepSpec, entry: MapEntry, robot: SimConfig | None) ->
     """The problems of one map entry; a ros map is imported for ``robot`` (its cells and endpoints).
     Each world's ``source`` is made portable here, so a run's record does not depend on where the
     worker that ran it has its files."""
-    problems = _load_entry(spec, entry, robot)
+    problems = _with_walkers(entry, _load_entry(spec, entry, robot))
     label = Path(entry.source).name
     return [
         dataclasses.replace(
@@ -152,6 +159,31 @@ def _load_problems(spec: SweepSpec, entry: MapEntry, robot: SimConfig | None) ->
         )
         for p in problems
     ]
+
+
+def _with_walkers(entry: MapEntry, problems: list[_Problem]) -> list[_Problem]:
+    """A map's ``walkers:``: each problem once per walker seed, with that seed's walkers
+    (worlds.generate.with_walkers), named ``NAME-wK``."""
+    if entry.walkers is None:
+        return problems
+    from iqlsim.worlds.generate import with_walkers
+
+    count, speed, seeds, first = entry.walkers
+    out = []
+    for problem in problems:
+        for seed in range(first, first + seeds):
+            try:
+                world = with_walkers(problem.world, count, seed, speed)
+            except ValueError as exc:
+                raise SweepError(f"{entry.where}: walkers on {problem.name}: {exc}") from None
+            name = f"{problem.name}-w{seed:02d}"
+            world = dataclasses.replace(world, name=name)
+            out.append(
+                dataclasses.replace(
+                    problem, name=name, world=world, extra={**problem.extra, "walker_seed": seed}
+                )
+            )
+    return out
 
 
 def _load_entry(spec: SweepSpec, entry: MapEntry, robot: SimConfig | None) -> list[_Problem]:
@@ -253,6 +285,7 @@ def expand(spec: SweepSpec) -> list[RunTask]:
                                 config,
                                 drive_tuple,
                                 problem.extra,
+                                replan=dict(spec.replan) if spec.replan and drive_tuple else None,
                             )
                             defines = definition(task, digest)
                             tasks.append(dataclasses.replace(task, key=_key(defines), defines=defines))

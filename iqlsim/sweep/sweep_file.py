@@ -38,6 +38,7 @@ from iqlsim.planner.protocols import PROTOCOLS, parse_protocol, protocol_config,
 from iqlsim.sim.config import SIM_CELL_SIZE_RANGE_M, SimConfig
 from iqlsim.sim.errors import SimError
 from iqlsim.sim.fit import FIT
+from iqlsim.sim.replan_config import ReplanConfig, ReplanError
 from iqlsim.sim.robots import RobotError, resolve_robot
 from iqlsim.worlds import WorldError
 from iqlsim.worlds.inputs import InputError, compose_yaml, read_text
@@ -60,9 +61,14 @@ KEYS = (
     "cell_size",
     "planner",
     "sim",
+    "replan",
 )
 MAP_KINDS = ("world", "ros", "movingai")
-MAP_KEYS = (*MAP_KINDS, "family", "name", "scen", "problems", "cell_size")
+MAP_KEYS = (*MAP_KINDS, "family", "name", "scen", "problems", "cell_size", "walkers")
+WALKER_KEYS = ("count", "speed", "seeds", "first_seed")
+"""A map's ``walkers:``: ``count`` seeded random walkers at ``speed`` m/s, in ``seeds`` scenarios
+(walker seeds ``first_seed`` on), each a problem of its own."""
+MAX_WALKER_SCENARIOS = 10_000
 PLANNER_EXCLUDED = ("state", "protocol")
 """PlannerConfig fields ``planner:`` may not set: ``states`` and ``protocols`` give them."""
 SIM_EXCLUDED = ("robot",)
@@ -87,6 +93,8 @@ class MapEntry:
     cell_size: float | None = None  # ros: the import's cell size (else the robot's)
     where: str = ""  # FILE:LINE:COL of the item, for errors found when the map is loaded
     scen_source: str | None = None  # the scen file as written
+    #: ``walkers:`` (count, speed m/s, scenarios, first walker seed), or None: a static map.
+    walkers: tuple[int, float, int, int] | None = None
 
     def canonical(self) -> dict[str, Any]:
         return {
@@ -97,6 +105,8 @@ class MapEntry:
             "scen": self.scen_source,
             "problems": None if self.problems is None else list(self.problems),
             "cell_size": self.cell_size,
+            # Only where given: a store made before walkers existed resumes as it did.
+            **({} if self.walkers is None else {"walkers": list(self.walkers)}),
         }
 
 
@@ -116,6 +126,9 @@ class SweepSpec:
     cell_size: float | str | None
     planner: dict[str, Any]
     sim: dict[str, Any]
+    #: ``replan:``: the options of :class:`sim.replan_config.ReplanConfig` every drive runs with
+    #: ({}: no sensing, the static physics).
+    replan: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def canonical(self) -> dict[str, Any]:
         """What the run store compares on ``--resume`` (everything but where the file is)."""
@@ -132,6 +145,7 @@ class SweepSpec:
             "cell_size": self.cell_size,
             "planner": dict(self.planner),
             "sim": dict(self.sim),
+            **({"replan": dict(self.replan)} if self.replan else {}),
         }
 
 
@@ -337,6 +351,15 @@ def parse_spec(text: str, path: str = "<text>") -> SweepSpec:
         raise reader.fail(
             value("cell_size"), "'cell_size: fit' fits the cells to a robot", "add robots: [NAME]"
         )
+    replan = _options(reader, value("replan"), "replan", ReplanConfig, exclude=())
+    if replan:
+        if not simulate:
+            raise reader.fail(value("replan"), "'replan' options drive the plans", "add simulate: true")
+        try:
+            ReplanConfig(**replan).validate()
+        except ReplanError as exc:
+            message = re.sub(r"--([a-z0-9-]+)", lambda m: m.group(1).replace("-", "_"), str(exc))
+            raise reader.fail(value("replan"), message, "change the option under 'replan:'") from None
     maps = _maps(reader, value("maps"))
     spec = SweepSpec(
         path,
@@ -353,6 +376,7 @@ def parse_spec(text: str, path: str = "<text>") -> SweepSpec:
         cell_size,
         planner,
         sim,
+        replan,
     )
     for protocol in protocols:  # the options on top of each protocol must make a valid config
         try:
@@ -361,7 +385,7 @@ def parse_spec(text: str, path: str = "<text>") -> SweepSpec:
             node = value("planner") if "planner" in keys else value("protocols")
             raise reader.fail(node, str(exc), "change the option under 'planner:' or the protocol") from None
     n_runs = (
-        sum(len(entry.problems or (0,)) for entry in maps)
+        sum(len(entry.problems or (0,)) * (entry.walkers[2] if entry.walkers else 1) for entry in maps)
         * len(states)
         * len(protocols)
         * (count * len(planners) + len(REFERENCES))
@@ -558,6 +582,7 @@ def _maps(reader: _Reader, node: yaml.Node) -> list[MapEntry]:
                 )
             cell_size = reader.cell_size(keys["cell_size"][1], "cell_size", simulated=False)
         name = reader.scalar(keys["name"][1], "name") if "name" in keys else None
+        walkers = _walkers(reader, keys["walkers"][1]) if "walkers" in keys else None
         family = (
             reader.scalar(keys["family"][1], "family")
             if "family" in keys
@@ -565,10 +590,52 @@ def _maps(reader: _Reader, node: yaml.Node) -> list[MapEntry]:
         )
         entries.append(
             MapEntry(
-                kind, source, path, family, name, scen, problems, cell_size, reader.where(item), scen_written
+                kind,
+                source,
+                path,
+                family,
+                name,
+                scen,
+                problems,
+                cell_size,
+                reader.where(item),
+                scen_written,
+                walkers,
             )
         )
     return entries
+
+
+def _walkers(reader: _Reader, node: yaml.Node) -> tuple[int, float, int, int]:
+    """A map's ``walkers: {count: N, speed: S, seeds: K, first_seed: F}``, in the world file's
+    own ranges for the count and speed (worlds.dynamics)."""
+    from iqlsim.worlds.limits import OBSTACLE_SPEED, WALKER_COUNT
+
+    keys = _mapping(reader, node, "'walkers'", "write walkers: {count: 3, speed: 0.5, seeds: 10}")
+    for key, (key_node, _) in keys.items():
+        if key not in WALKER_KEYS:
+            raise reader.fail(
+                key_node,
+                f"unknown key '{key[:60]}' in 'walkers'",
+                f"'walkers' may set: {', '.join(WALKER_KEYS)}",
+            )
+    for needed in ("count", "speed", "seeds"):
+        if needed not in keys:
+            raise reader.fail(
+                node, f"'walkers' needs '{needed}'", "write walkers: {count: 3, speed: 0.5, seeds: 10}"
+            )
+    count = reader.whole(keys["count"][1], "count", int(WALKER_COUNT.low), int(WALKER_COUNT.high))
+    text = reader.scalar(keys["speed"][1], "speed")
+    try:
+        speed = float(text) if len(text) <= 40 else float("nan")
+    except ValueError:
+        speed = float("nan")
+    problem = OBSTACLE_SPEED.problem(speed) if speed == speed else "must be a number"
+    if problem:
+        raise reader.fail(keys["speed"][1], f"walkers' speed {text[:40]!r} {problem}", "give metres a second")
+    seeds = reader.whole(keys["seeds"][1], "seeds", 1, MAX_WALKER_SCENARIOS)
+    first = reader.whole(keys["first_seed"][1], "first_seed", 0, 2**32 - 1) if "first_seed" in keys else 0
+    return count, speed, seeds, first
 
 
 def _world_source(reader: _Reader, node: yaml.Node) -> tuple[str, str]:

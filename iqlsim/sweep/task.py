@@ -63,7 +63,10 @@ def run_task(task: RunTask) -> dict[str, Any]:
     result = plan_many([PlanRequest(task.world, task.algo, task.seed, task.config)])[0].to_dict()
     record = {"key": task.key, "family": task.family, "problem": task.problem, **task.extra, **result}
     if task.drives:
-        record["physics"] = {robot.robot: simulate_run(drive, result, robot) for robot, drive in task.drives}
+        record["physics"] = {
+            robot.robot: simulate_run(drive, result, robot, task.replan, task.config)
+            for robot, drive in task.drives
+        }
         slow = [name for name, physics in record["physics"].items() if physics.get("failure") == "wall_clock"]
         if slow:
             # A machine limit, not a result: the run is stored as failed, so that '--resume
