@@ -26,6 +26,7 @@ names it.
 from __future__ import annotations
 
 import copy
+import json
 import math
 from collections.abc import Callable
 
@@ -270,8 +271,12 @@ def simulate_runs(
     config: SimConfig,
     jobs: int = 1,
     progress: Callable[[int, int], None] | None = None,
+    replan: dict | None = None,
 ) -> list[dict]:
     """Simulate every run's ``waypoints`` (cells) and return its physics dict, in the order of ``runs``.
+    ``replan`` (ReplanConfig's fields) drives each with its LiDAR and, in mode ``replan``, its own
+    planner (:func:`simulate_run`): a learner's run is then driven on its own, since two learners
+    with one path hold different Q-tables and replan apart.
 
     ``world_by_name`` maps each run's ``world`` to the loaded :class:`World`. ``jobs`` > 1 uses
     that many worker processes (``ProcessPoolExecutor``), each run in a physics client reset for
@@ -290,6 +295,8 @@ def simulate_runs(
             )
         tasks.append((world_by_name[name], _centres(world_by_name[name], run), config))
     config.validate()  # here, before any worker starts
+    if replan:
+        return _simulate_runs_sensing(tasks, runs, replan, jobs, progress)
     # The physics is deterministic: runs that planned the same path on the same world drive it
     # identically, so each distinct path is driven once (converged learners often share one).
     unique: dict[tuple, int] = {}
@@ -321,6 +328,55 @@ def simulate_runs(
             _simulate_one, distinct, jobs, on_result=one_done, on_lost=lambda _: _no_path(LOST)
         )
     return [copy.deepcopy(driven[slot]) for slot in slots]
+
+
+def _simulate_runs_sensing(tasks, runs, replan: dict, jobs: int, progress) -> list[dict]:
+    """:func:`simulate_runs` with sensing: each run is driven with the options ``replan``; runs
+    that cannot differ (the same path, and no learner's table to replan with) are driven once."""
+    from iqlsim.planner.config import REFERENCES
+
+    learner_replans = replan.get("replan") == "replan"
+    unique: dict[tuple, int] = {}
+    slots, distinct = [], []
+    for (world, centres, config), run in zip(tasks, runs, strict=True):
+        path = None if centres is None else np.asarray(centres, dtype=float).tobytes()
+        own = learner_replans and run.get("algo") not in REFERENCES
+        who = (
+            (run.get("algo"), run.get("seed"), json.dumps(run.get("config"), sort_keys=True)) if own else None
+        )
+        key = (id(world), path, who)
+        if key not in unique:
+            unique[key] = len(distinct)
+            about = {k: run.get(k) for k in ("algo", "seed", "waypoints", "config")}
+            distinct.append((world, about, config, replan))
+        slots.append(unique[key])
+    finished = 0
+
+    def one_done(*_) -> None:
+        nonlocal finished
+        finished += 1
+        if progress is not None:
+            progress(finished, len(distinct))
+
+    if jobs <= 1 or len(distinct) <= 1:
+        driven = []
+        for task in distinct:
+            driven.append(_simulate_sensing(task))
+            one_done()
+    else:
+        driven = map_in_workers(
+            _simulate_sensing, distinct, jobs, on_result=one_done, on_lost=lambda _: _no_path(LOST)
+        )
+    return [copy.deepcopy(driven[slot]) for slot in slots]
+
+
+def _simulate_sensing(task) -> dict:
+    """One run with sensing, in this process (a worker's: the planner is made here)."""
+    from iqlsim.planner.config import PlannerConfig
+
+    world, run, config, replan = task
+    planner_config = PlannerConfig.from_dict(run["config"]) if run.get("config") else PlannerConfig()
+    return simulate_run(world, run, config, replan, planner_config)
 
 
 # -- (b) the report section ---------------------------------------------------------------

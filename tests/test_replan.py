@@ -207,3 +207,40 @@ def test_a_bad_replan_option_on_the_command_line_is_one_line_and_exit_2(tmp_path
     )
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert "--safety stop needs the LiDAR" in done.stderr and not (tmp_path / "x").exists()
+
+
+def test_compare_simulate_replans_and_reports_the_moving_figures(tmp_path):
+    """compare --simulate --replan replan on two_walls_door: every run reaches the goal round the
+    door (driven blind, each drives into it), the replans counted in results.json and report.md."""
+    out = tmp_path / "cmp"
+    done = _iqlsim(
+        "compare",
+        "--world",
+        "two_walls_door",
+        "--algos",
+        "iql",
+        "--runs",
+        "1",
+        "--simulate",
+        "--robots",
+        "burger",
+        "--replan",
+        "replan",
+        "--out",
+        str(out),
+        "--quiet",
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    physics = [run["physics"]["burger"] for run in runs]
+    assert len(physics) == 3 and all(p["reached_goal"] and p["collisions_moving"] == 0 for p in physics)
+    assert all(p["replans"] >= 1 and p["sensing"]["mode"] == "replan" for p in physics)
+    assert "replans (all runs)" in (out / "report.md").read_text()
+
+
+def test_compare_refuses_replan_without_simulate(tmp_path):
+    done = _iqlsim(
+        "compare", "--world", "two_walls", "--replan", "replan", "--out", str(tmp_path / "c"), cwd=tmp_path
+    )
+    assert done.returncode == 2 and "add --simulate" in done.stderr and not (tmp_path / "c").exists()

@@ -100,6 +100,11 @@ def run(args: argparse.Namespace) -> int:
     # What each protocol is recorded as (its name, plus any of its options given explicitly).
     labels = [bases[p].protocol for p in protocols]
     robots = _robots(args, worlds)  # checked now, before any training time is spent
+    from iqlsim.commands.simulate import replan_config_from_args
+
+    args.replan_config = replan_config_from_args(args)
+    if args.replan_config.sensing and not robots:
+        raise UsageError("--replan drives the plans with a LiDAR: add --simulate (and --robots)")
     if robots:
         for world in worlds:
             say_static_drive("iqlsim compare", world)
@@ -379,7 +384,14 @@ def _simulate(runs, worlds, states, algos, protocols, robots, paths, args):
         # of distinct paths, fewer than the plans when learners converged on one.
         label = f"driving ({name}), each distinct path once"
         with CountProgress("iqlsim compare", label, None, "paths", args.quiet) as driving:
-            physics = simulate_runs(robot.drives_on, runs, robot.config, jobs=args.jobs, progress=driving.set)
+            physics = simulate_runs(
+                robot.drives_on,
+                runs,
+                robot.config,
+                jobs=args.jobs,
+                progress=driving.set,
+                replan=args.replan_config.to_dict() if args.replan_config.sensing else None,
+            )
         for run, measured in zip(runs, physics, strict=True):
             run["physics"][name] = measured
         for path in paths:  # a path's metres scale with the grid (--cell-size), like the cells
@@ -506,4 +518,7 @@ def register(subparsers) -> None:
     add_world_scale_option(parser)
     add_plan_options(parser, exclude=("state", "protocol"))
     add_options(parser, SimConfig)
+    from iqlsim.sim.replan_config import ReplanConfig
+
+    add_options(parser, ReplanConfig)
     parser.set_defaults(func=run)

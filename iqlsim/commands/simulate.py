@@ -434,7 +434,7 @@ def run_plan_and_simulate(args: argparse.Namespace) -> int:
     config, world = robot_and_world(args)
     config.check_world(world)
     planner_config = planner_config_from_args(args)
-    replan_config = _replan_config(args)
+    replan_config = replan_config_from_args(args)
     check_out_dir(args.out)
     # A pipe or a folder at any output is refused now: a late refusal would leave a new plan
     # beside the old run's sim.json.
@@ -469,7 +469,8 @@ def run_plan_and_simulate(args: argparse.Namespace) -> int:
     return _exit_code(document, args)
 
 
-def _replan_config(args: argparse.Namespace):
+def replan_config_from_args(args: argparse.Namespace):
+    """The command's ReplanConfig (``--replan`` and its options), checked: a bad one is one line."""
     from iqlsim.options import from_args
     from iqlsim.sim.replan_config import ReplanConfig, ReplanError
 
