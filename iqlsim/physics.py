@@ -211,9 +211,15 @@ def _sensing_for(world: World, run: dict, config: SimConfig, replan: dict, plann
     from iqlsim.sim.replan import ReplanConfig, Sensing
 
     options = ReplanConfig(**replan).validate()
+    if planner_config is None:
+        from iqlsim.planner.config import PlannerConfig
+
+        planner_config = PlannerConfig()
     planner = None
     if options.replan == "replan":
-        planner = online_planner(run["algo"], run["seed"], planner_config, options.replan_episodes)
+        planner = online_planner(
+            run["algo"], run["seed"], planner_config, options.replan_episodes, options.replan_epsilon
+        )
         first = planner.plan(robot_world(world, config))
         if [list(cell) for cell in first.cells or ()] != [list(cell) for cell in run.get("waypoints") or ()]:
             raise RuntimeError(
@@ -332,22 +338,24 @@ def simulate_runs(
 
 def _simulate_runs_sensing(tasks, runs, replan: dict, jobs: int, progress) -> list[dict]:
     """:func:`simulate_runs` with sensing: each run is driven with the options ``replan``; runs
-    that cannot differ (the same path, and no learner's table to replan with) are driven once."""
+    that cannot differ (the same path and the same planner to replan with) are driven once."""
     from iqlsim.planner.config import REFERENCES
 
-    learner_replans = replan.get("replan") == "replan"
+    replans = replan.get("replan") == "replan"
     unique: dict[tuple, int] = {}
     slots, distinct = [], []
     for (world, centres, config), run in zip(tasks, runs, strict=True):
         path = None if centres is None else np.asarray(centres, dtype=float).tobytes()
-        own = learner_replans and run.get("algo") not in REFERENCES
-        who = (
-            (run.get("algo"), run.get("seed"), json.dumps(run.get("config"), sort_keys=True)) if own else None
-        )
+        # Replanning, a run replans with its own planner: the references by their cost (shortest
+        # and optimal part at the first replan), a learner by its table (its seed too).
+        who = None
+        if replans:
+            seed = None if run.get("algo") in REFERENCES else run.get("seed")
+            who = (run.get("algo"), seed, json.dumps(run.get("config"), sort_keys=True))
         key = (id(world), path, who)
         if key not in unique:
             unique[key] = len(distinct)
-            about = {k: run.get(k) for k in ("algo", "seed", "waypoints", "config")}
+            about = {k: run.get(k) for k in ("algo", "seed", "waypoints", "config", "budget")}
             distinct.append((world, about, config, replan))
         slots.append(unique[key])
     finished = 0
@@ -375,7 +383,14 @@ def _simulate_sensing(task) -> dict:
     from iqlsim.planner.config import PlannerConfig
 
     world, run, config, replan = task
-    planner_config = PlannerConfig.from_dict(run["config"]) if run.get("config") else PlannerConfig()
+    planner_config = PlannerConfig()
+    if run.get("config"):
+        # The budget as given, not as derived from the first map (derived again on each belief,
+        # as 'run' and a sweep do).
+        given = dict(run["config"])
+        for name in (run.get("budget") or {}).get("derived", ()):
+            given[name] = 0
+        planner_config = PlannerConfig.from_dict(given)
     return simulate_run(world, run, config, replan, planner_config)
 
 

@@ -59,9 +59,8 @@ __all__ = [
 
 #: The forward cone the safety layer watches, either side of the heading (radians).
 SAFETY_HALF_ANGLE_RAD = math.radians(60.0)
-#: A return this far beyond its range (plus four of the noise's sd: a range read short) is looked
-#: up in the map: within a wall of the given map, it is that wall (the plan keeps its clearance
-#: from those), not something new ahead.
+#: A return within this of a wall of the given map (plus four of the noise's sd: a range read
+#: short) is that wall, which the plan keeps its clearance from, not something new ahead.
 WALL_PROBE_M = 0.02
 
 
@@ -93,7 +92,9 @@ def cells_ahead(world: World, x_m: float, y_m: float, ahead, lookahead_m: float)
         length = math.hypot(wx - px, wy - py)
         n = max(1, math.ceil(length / step))
         for k in range(1, n + 1):
-            if travelled + length * k / n > lookahead_m:
+            # (The first sample always counts: a lookahead shorter than half a cell still looks
+            # at the next cell.)
+            if travelled + length * k / n > lookahead_m and cells:
                 return cells
             cell = _cell(world, px + (wx - px) * k / n, py + (wy - py) * k / n)
             if not cells or cells[-1] != cell:
@@ -101,6 +102,28 @@ def cells_ahead(world: World, x_m: float, y_m: float, ahead, lookahead_m: float)
         travelled += length
         px, py = wx, wy
     return cells
+
+
+def wall_distance_m(world: World, points: np.ndarray) -> np.ndarray:
+    """Each point's distance (m) to the given map's walls: its obstacle cells and the border
+    round the grid (0 inside either)."""
+    c, (height, width) = world.cell_size_m, world.obstacles.shape
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    out = np.minimum.reduce(
+        [points[:, 0], width * c - points[:, 0], points[:, 1], height * c - points[:, 1]]
+    ).clip(min=0.0)
+    reach = 2  # cells round each point: a return judged against walls within a cell of it
+    for k, (px, py) in enumerate(points):
+        cx, cy = int(math.floor(px / c)), int(math.floor(py / c))
+        x0, x1 = max(cx - reach, 0), min(cx + reach + 1, width)
+        y0, y1 = max(cy - reach, 0), min(cy + reach + 1, height)
+        ys, xs = np.nonzero(world.obstacles[y0:y1, x0:x1])
+        if len(xs):
+            left, bottom = (xs + x0) * c, (ys + y0) * c
+            dx = np.maximum.reduce([left - px, np.zeros(len(xs)), px - (left + c)])
+            dy = np.maximum.reduce([bottom - py, np.zeros(len(ys)), py - (bottom + c)])
+            out[k] = min(out[k], float(np.hypot(dx, dy).min()))
+    return out
 
 
 def _deviation_m(world: World, new_m: np.ndarray, old_m: np.ndarray) -> float:
@@ -125,6 +148,8 @@ class Sensing:
 
     def __init__(self, world: World, sim_config, config: ReplanConfig, planner=None):
         self.config = config.validate()
+        if not config.sensing:
+            raise ReplanError("sensing needs --replan none or --replan replan (off has no sensor)")
         if config.replan == "replan" and planner is None:
             raise ReplanError("--replan replan needs a planner (the run's --algo)")
         self.world, self.sim_config, self.planner = world, sim_config, planner
@@ -189,7 +214,8 @@ class Sensing:
         if not self._blocked_before:
             self.triggers.append({"t_s": t, "x_m": state.x_m, "y_m": state.y_m, "cell": list(closed)})
         self._blocked_before = True
-        if self.config.replan != "replan" or t - self._last_replan_s < self.config.replan_interval_s:
+        # (A nanosecond of slack: the times are k / 30 s and the interval a decimal, Lidar.due's rule.)
+        if self.config.replan != "replan" or t - self._last_replan_s < self.config.replan_interval_s - 1e-9:
             return
         replanned = self._replan(env, snapshot, state, here, closed, t)
         # No way round (yet): wait where it is rather than drive into what it sees, and try
@@ -208,12 +234,10 @@ class Sensing:
             bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
             close = (distance <= reach) & (np.abs(bearing) <= SAFETY_HALF_ANGLE_RAD)
             if close.any():
+                # A return within reach of a wall of the given map (its obstacle cells, the
+                # border) is that wall; only one farther from every wall is something new.
                 beyond = WALL_PROBE_M + 4 * self.lidar_config.noise_sd_m
-                probe = points[close] + beyond * directions[close]
-                c = self.world.cell_size_m
-                xs = np.clip(np.floor(probe[:, 0] / c).astype(int), 0, self.world.width - 1)
-                ys = np.clip(np.floor(probe[:, 1] / c).astype(int), 0, self.world.height - 1)
-                near = bool((~self.world.obstacles[ys, xs]).any())
+                near = bool((wall_distance_m(self.world, points[close]) > beyond).any())
         if near and self._stopped_since is None:
             self._stopped_since = t
             self.stops.append({"t_s": t, "x_m": state.x_m, "y_m": state.y_m, "until_s": None})
@@ -254,20 +278,23 @@ class Sensing:
             record["from_cell"] = list(start)
             world = dataclasses.replace(snapshot.planning_world(), start=start)
             began = time.perf_counter()
-            planned = self.planner.plan(world)
+            # From the goal itself (the one free cell beside a robot hemmed in), the way is one step.
+            planned = Replanned((goal,)) if start == goal else self.planner.plan(world)
             self.wall_ms.append((time.perf_counter() - began) * 1000.0)
             record["episodes"], record["steps"] = planned.episodes, planned.steps
-            if planned.cells is None or len(planned.cells) < 2:
+            cells = planned.cells
+            if cells is None or (len(cells) < 2 and start != goal):
                 outcome = "no_path"
             else:
                 old = np.asarray(env.path_ahead, dtype=float)
-                centres = np.array([self.world.cell_centre_m(x, y) for x, y in planned.cells], dtype=float)
+                centres = np.array([self.world.cell_centre_m(x, y) for x, y in cells], dtype=float)
                 here_m = np.array([[state.x_m, state.y_m]])
-                # From where the robot is: the start cell's centre is behind it or beside it.
-                new = np.vstack([here_m, centres[1:] if start == here else centres])
+                # From where the robot is: the start cell's centre is behind it or beside it
+                # (and from the goal, the goal's centre is all there is to drive to).
+                new = np.vstack([here_m, centres[1:] if start == here and start != goal else centres])
                 record["moved_m"] = _deviation_m(self.world, new[1:], old)
                 record["length_change_m"] = _length_m(new) - _length_m(np.vstack([here_m, old]))
-                record["cells"] = len(planned.cells)
+                record["cells"] = [list(cell) for cell in cells]
                 env.replace_path(new)
                 self.paths.append(new)
                 outcome = "replanned"
@@ -322,6 +349,9 @@ class Sensing:
         stop (deterministic: the wall times are :attr:`wall_ms`, apart)."""
         outcomes = [r["outcome"] for r in self.replans]
         return {
+            # The positions here are the physics' (metres from the grid's corner); trace.csv and
+            # the bag put them in the world's frame (sim.json's "frame").
+            "frame_id": "grid",
             "config": self.config.to_dict(),
             "lidar": dataclasses.asdict(self.lidar_config),
             "scans": len(self.scan_times),

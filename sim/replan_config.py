@@ -49,6 +49,11 @@ class ReplanConfig:
         "a learner's episode budget for each replan (warm-started from its Q-table)",
         Bound(1, 100_000, "a replan is meant to be quick; the first plan has the full budget", whole=True),
     )
+    replan_epsilon: float = _opt(
+        0.1,
+        "a learner's exploration in a replan: constant epsilon (IQL's temperature at temperature_min)",
+        Bound(0.0, 1.0, "a probability; the first plan's schedule would start again at 1 and wipe the table"),
+    )
     replan_interval_s: float = _opt(
         0.5,
         "the least time between two replans (s)",
@@ -83,6 +88,15 @@ class ReplanConfig:
                 raise ReplanError(f"--{exc}") from None
         if self.safety != "off" and self.replan == "off":
             raise ReplanError("--safety stop needs the LiDAR: add --replan none or --replan replan")
+        if self.replan == "off":  # an option that would change nothing is a mistake, not a no-op
+            default = ReplanConfig()
+            given = [
+                f.name for f in dataclasses.fields(self) if getattr(self, f.name) != getattr(default, f.name)
+            ]
+            if given:
+                raise ReplanError(
+                    f"--{given[0].replace('_', '-')} is an option of sensing: add --replan none or --replan replan"
+                )
         return self
 
     @property

@@ -236,6 +236,9 @@ def test_compare_simulate_replans_and_reports_the_moving_figures(tmp_path):
     physics = [run["physics"]["burger"] for run in runs]
     assert len(physics) == 3 and all(p["reached_goal"] and p["collisions_moving"] == 0 for p in physics)
     assert all(p["replans"] >= 1 and p["sensing"]["mode"] == "replan" for p in physics)
+    by_algo = {run["algo"]: run["physics"]["burger"] for run in runs}
+    # The references share a first path but replan by their own costs (they were driven once).
+    assert by_algo["shortest"]["time_s"] != by_algo["optimal"]["time_s"]
     assert "replans (all runs)" in (out / "report.md").read_text()
 
 
@@ -244,3 +247,102 @@ def test_compare_refuses_replan_without_simulate(tmp_path):
         "compare", "--world", "two_walls", "--replan", "replan", "--out", str(tmp_path / "c"), cwd=tmp_path
     )
     assert done.returncode == 2 and "add --simulate" in done.stderr and not (tmp_path / "c").exists()
+
+
+ONE_GAP = """\
+name: one_gap
+cell_size: 0.5
+grid: |
+  ..........
+  ..........
+  .....#....
+  .S...#..G.
+  .....#....
+  ..........
+  ..........
+unknown:
+  - name: across
+    shape: box
+    at_m: [2.75, 2.0]
+    size: [0.5, 4.0]
+    appears_at: 3.0
+"""
+"""A wall with a free way round it (a 2 m gap above and below); at 3 s a box the planner's map
+does not show closes the column from the gap below to the gap above: no way is left."""
+
+
+@pytest.mark.parametrize("algo", ["shortest", "iql"])
+def test_a_belief_with_no_way_left_holds_the_robot_and_says_so(algo):
+    """Every way closed: a reference's replan is no_path as a learner's is (it raised: the run
+    ended as bad input), and the robot holds until the stuck detector ends the run."""
+    from iqlsim.worlds import parse_world
+
+    world = parse_world(ONE_GAP, "<one gap>")
+    planner = online_planner(algo, 0, PlannerConfig(), 50)
+    cells = planner.plan(robot_world(world, BURGER)).cells
+    waypoints = np.array([world.cell_centre_m(x, y) for x, y in cells])
+    sensing = Sensing(world, BURGER, ReplanConfig(replan="replan"), planner)
+    result = simulate(world, waypoints, BURGER, sensing=sensing).result.to_dict()
+    document = sensing.document()
+    assert result["failure"] == "stuck" and result["collisions_moving"] == 0
+    assert {r["outcome"] for r in document["replans"]} == {"no_path"} and document["holds"]
+
+
+def test_the_safety_layer_does_not_stop_for_the_maps_own_walls_or_border():
+    from iqlsim.sim.replan import wall_distance_m
+    from iqlsim.worlds import parse_world
+
+    world = parse_world(
+        "name: edge\ncell_size: 0.5\ngrid: |\n  S.........G\n  ...........\n  ...#.......\n", "<edge>"
+    )
+    # Inside an obstacle cell or past the border: 0; beside the wall's face: its gap.
+    points = np.array([[1.75, 0.25], [-0.01, 1.0], [1.45, 0.25]])
+    distances = wall_distance_m(world, points)
+    assert distances[0] == 0.0 and distances[1] == 0.0 and distances[2] == pytest.approx(0.05)
+    waypoints = np.array([world.cell_centre_m(x, 2) for x in range(11)])
+    sensing = Sensing(world, BURGER, ReplanConfig(replan="none", safety="stop", safety_margin_m=0.3))
+    result = simulate(world, waypoints, BURGER, sensing=sensing).result.to_dict()
+    assert result["reached_goal"] and sensing.document()["stops"] == []  # along the border row
+
+
+def test_a_short_lookahead_still_looks_at_the_next_cell():
+    world = resolve_world("two_walls")
+    ahead = [world.cell_centre_m(5, 5)]
+    assert cells_ahead(world, *world.cell_centre_m(4, 5), ahead, lookahead_m=0.05) == [(5, 5)]
+
+
+def test_sensing_options_without_a_sensor_are_refused_in_one_line(tmp_path):
+    done = _iqlsim(
+        "run",
+        "--world",
+        "two_walls",
+        "--algo",
+        "shortest",
+        "--out",
+        str(tmp_path / "x"),
+        "--lookahead-m",
+        "3",
+        cwd=tmp_path,
+    )
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "--lookahead-m is an option of sensing" in done.stderr and not (tmp_path / "x").exists()
+
+
+def test_a_run_without_sensing_leaves_no_earlier_scans_behind(tmp_path):
+    out = tmp_path / "run"
+    common = [
+        "run",
+        "--world",
+        "two_walls_door",
+        "--algo",
+        "shortest",
+        "--robot",
+        "burger",
+        "--out",
+        str(out),
+    ]
+    assert _iqlsim(*common, "--replan", "none", "--quiet", "--allow-failure", cwd=tmp_path).returncode == 0
+    assert (out / "scans.npy").exists()
+    assert json.loads((out / "sim.json").read_text())["sensing"]["frame_id"] == "grid"
+    assert _iqlsim(*common, "--quiet", "--allow-failure", cwd=tmp_path).returncode == 0
+    assert not (out / "scans.npy").exists() and not (out / "timing.json").exists()

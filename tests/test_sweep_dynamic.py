@@ -71,6 +71,8 @@ def test_a_static_sweep_keeps_its_keys_and_its_canonical_form(tmp_path):
         (("{replan: replan}", "{replan: sometimes}"), "'replan' must be off or none or replan"),
         (("{replan: replan}", "{replan: replan, radar: 1}"), "unknown replan option 'radar'"),
         (("{replan: replan}", "{replan: off, safety: stop}"), "safety stop needs the LiDAR: add replan none"),
+        (("{replan: replan}", "{replan: off}"), "'replan' without a mode is the static physics"),
+        (("{replan: replan}", "{lookahead_m: 3}"), "lookahead_m is an option of sensing"),
         (("speed: 0.5", "speed: 0"), "walkers' speed '0' must be in (0, 5]"),
         (("count: 2", "count: 0"), "'count'"),
         ((", seeds: 2", ""), "'walkers' needs 'seeds'"),
@@ -106,3 +108,11 @@ def test_a_replanning_sweep_records_each_drives_sensing_the_same_every_time(tmp_
         assert "collisions_moving" in physics
     report = (first / "report.md").read_text()
     assert "## Moving bodies, per robot" in report and "| replans |" in report
+
+
+def test_a_bad_replan_option_is_refused_at_its_own_line(tmp_path):
+    text = DYNAMIC.replace("replan: {replan: replan}\n", "replan:\n  replan: replan\n  lidar: velodyne\n")
+    with pytest.raises(SweepError) as refused:
+        load_spec(_file(tmp_path, text))
+    line = text.splitlines().index("  lidar: velodyne") + 1
+    assert f"sweep.yaml:{line}:" in str(refused.value) and "no such sensor" in str(refused.value)

@@ -250,6 +250,12 @@ def simulate_to_dir(
         encoded.update(figure_files(name, encode_figure(figure)))
     # One set: a late failure (a full disk) never leaves a new sim.json beside an old trace.csv.
     write_files_atomic(out_dir, encoded)
+    if sensing is None:
+        # A run without sensing leaves no scans or timings of an earlier run beside its sim.json.
+        for name in SENSING_FILES:
+            stale = out_dir / name
+            if stale.is_file() and not stale.is_symlink():
+                stale.unlink()
     if bag or (out_dir / "bag").is_dir():
         from iqlsim.commands.bag import settle_run_bag
 
@@ -490,7 +496,9 @@ def _sensing(world, config, replan_config, args, planner_config, plan):
 
     planner = None
     if replan_config.replan == "replan":
-        planner = online_planner(args.algo, args.seed, planner_config, replan_config.replan_episodes)
+        planner = online_planner(
+            args.algo, args.seed, planner_config, replan_config.replan_episodes, replan_config.replan_epsilon
+        )
         first = planner.plan(robot_world(world, config))
         if tuple(map(tuple, plan.waypoints)) != tuple(first.cells or ()):
             raise RuntimeError(

@@ -351,15 +351,24 @@ def parse_spec(text: str, path: str = "<text>") -> SweepSpec:
         raise reader.fail(
             value("cell_size"), "'cell_size: fit' fits the cells to a robot", "add robots: [NAME]"
         )
-    replan = _options(reader, value("replan"), "replan", ReplanConfig, exclude=())
-    if replan:
+    replan = _options(reader, value("replan"), "replan", ReplanConfig, exclude=(), help_command="iqlsim run")
+    if "replan" in keys:
         if not simulate:
             raise reader.fail(value("replan"), "'replan' options drive the plans", "add simulate: true")
+        if replan.get("replan", "off") == "off" and not set(replan) - {"replan"}:
+            raise reader.fail(
+                value("replan"),
+                "'replan' without a mode is the static physics",
+                "write replan: {replan: replan} (or none), or remove 'replan:'",
+            )
         try:
             ReplanConfig(**replan).validate()
         except ReplanError as exc:
             message = re.sub(r"--([a-z0-9-]+)", lambda m: m.group(1).replace("-", "_"), str(exc))
-            raise reader.fail(value("replan"), message, "change the option under 'replan:'") from None
+            # At the option it is about (the first name the message gives), else the mapping.
+            named = re.match(r"([a-z0-9_]+)", message)
+            place = _option_node(value("replan"), named.group(1) if named else "") or value("replan")
+            raise reader.fail(place, message, "change the option under 'replan:'") from None
     maps = _maps(reader, value("maps"))
     spec = SweepSpec(
         path,
@@ -429,8 +438,21 @@ def _seeds(reader: _Reader, node: yaml.Node | None) -> tuple[int, int]:
     return first, reader.whole(keys["count"][1], "count", 1, MAX_SEEDS)
 
 
+def _option_node(node: yaml.Node, name: str) -> yaml.Node | None:
+    """The value node of option ``name`` in a mapping node, None if it is not there."""
+    for key_node, value_node in getattr(node, "value", ()) if isinstance(node, yaml.MappingNode) else ():
+        if getattr(key_node, "value", None) == name:
+            return value_node
+    return None
+
+
 def _options(
-    reader: _Reader, node: yaml.Node | None, key: str, cls, exclude: tuple[str, ...]
+    reader: _Reader,
+    node: yaml.Node | None,
+    key: str,
+    cls,
+    exclude: tuple[str, ...],
+    help_command: str = "",
 ) -> dict[str, Any]:
     """``planner:`` or ``sim:``: fields of ``cls`` with values of their types."""
     if node is None:
@@ -472,7 +494,9 @@ def _options(
             raise reader.fail(
                 value_node,
                 f"'{name}' must be {kind}, got {text[:40]!r}",
-                f"see --{name.replace('_', '-')} in 'iqlsim plan --help' or 'iqlsim simulate --help'",
+                f"see --{name.replace('_', '-')} in '{help_command} --help'"
+                if help_command
+                else f"see --{name.replace('_', '-')} in 'iqlsim plan --help' or 'iqlsim simulate --help'",
             ) from None
     return values
 
