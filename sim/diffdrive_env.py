@@ -492,6 +492,12 @@ class DiffDriveEnv(gymnasium.Env):
         self._path_left = self._best_path_left = self._left(measurement)
         self._best_time_s = measurement.time_s
 
+    def hold_progress(self) -> None:
+        """Count this moment as progress for the stuck detector: the replanner is waiting on
+        purpose (a walker crossing the way ahead, sim.replan); the time limit still holds."""
+        self._best_path_left = self._path_left
+        self._best_time_s = self.last_measurement.time_s
+
     @property
     def path_ahead(self) -> list[tuple[float, float]]:
         """The waypoints still to drive (metres, frame ``grid``): the target and those after it."""

@@ -106,24 +106,117 @@ def cells_ahead(world: World, x_m: float, y_m: float, ahead, lookahead_m: float)
 
 def wall_distance_m(world: World, points: np.ndarray) -> np.ndarray:
     """Each point's distance (m) to the given map's walls: its obstacle cells and the border
-    round the grid (0 inside either)."""
+    round the grid (0 inside either), counting the obstacle cells within two cells of it (the
+    callers ask whether a return lies within centimetres of a wall)."""
     c, (height, width) = world.cell_size_m, world.obstacles.shape
     points = np.asarray(points, dtype=float).reshape(-1, 2)
-    out = np.minimum.reduce(
-        [points[:, 0], width * c - points[:, 0], points[:, 1], height * c - points[:, 1]]
-    ).clip(min=0.0)
-    reach = 2  # cells round each point: a return judged against walls within a cell of it
-    for k, (px, py) in enumerate(points):
-        cx, cy = int(math.floor(px / c)), int(math.floor(py / c))
-        x0, x1 = max(cx - reach, 0), min(cx + reach + 1, width)
-        y0, y1 = max(cy - reach, 0), min(cy + reach + 1, height)
-        ys, xs = np.nonzero(world.obstacles[y0:y1, x0:x1])
-        if len(xs):
-            left, bottom = (xs + x0) * c, (ys + y0) * c
-            dx = np.maximum.reduce([left - px, np.zeros(len(xs)), px - (left + c)])
-            dy = np.maximum.reduce([bottom - py, np.zeros(len(ys)), py - (bottom + c)])
-            out[k] = min(out[k], float(np.hypot(dx, dy).min()))
-    return out
+    px, py = points[:, 0:1], points[:, 1:2]
+    out = np.minimum.reduce([px[:, 0], width * c - px[:, 0], py[:, 0], height * c - py[:, 0]]).clip(min=0.0)
+    if not len(points):
+        return out
+    offsets = np.arange(-2, 3)
+    xs = np.floor(px / c).astype(np.int64) + np.repeat(offsets, 5)[None, :]  # the 5 x 5 cells round it
+    ys = np.floor(py / c).astype(np.int64) + np.tile(offsets, 5)[None, :]
+    inside = (xs >= 0) & (xs < width) & (ys >= 0) & (ys < height)
+    wall = np.zeros(xs.shape, dtype=bool)
+    wall[inside] = world.obstacles[ys[inside], xs[inside]]
+    dx = np.maximum(np.maximum(xs * c - px, 0.0), px - (xs + 1) * c)
+    dy = np.maximum(np.maximum(ys * c - py, 0.0), py - (ys + 1) * c)
+    near = np.where(wall, np.hypot(dx, dy), np.inf).min(axis=1)
+    return np.minimum(out, near)
+
+
+#: A tracked cluster of returns slower than this is standing: the centroid of the returns off a
+#: standing body shifts as the robot's view of it changes.
+MOVING_SPEED_MPS = 0.15
+#: How long the way ahead must stay clear of every sweep before a yielding robot goes on.
+YIELD_CLEAR_S = 1.0
+#: The fastest a body may move (worlds.limits.OBSTACLE_SPEED's top): a cluster farther from every
+#: cluster of the scan before than this speed allows is a new one.
+GATE_SPEED_MPS = 5.0
+
+
+class Tracker:
+    """Where the bodies the map does not show are going: the returns off the map's walls are
+    clustered by cell (8-connected), each cluster matched to the nearest of the scan before
+    within what the fastest body could move, and its velocity is the centroid's shift per second,
+    smoothed over scans (half the new estimate). :meth:`predicted` blocks the cells a moving
+    cluster sweeps within ``horizon_s``, inflated by its size and the robot's clearance: a
+    time-inflated costmap, so that a replan goes behind a walker rather than into its way."""
+
+    def __init__(self, world: World, clearance_m: float, horizon_s: float):
+        self.world, self.clearance_m, self.horizon_s = world, clearance_m, horizon_s
+        self.tracks: list[dict] = []  # each: centre (x, y), velocity (vx, vy), radius, time
+        c = world.cell_size_m
+        ys, xs = np.mgrid[0 : world.height, 0 : world.width]
+        self._centres_x, self._centres_y = (xs + 0.5) * c, (ys + 0.5) * c
+
+    def _clusters(self, points: np.ndarray) -> list[tuple[np.ndarray, float]]:
+        c = self.world.cell_size_m
+        cells = {}
+        for k, (x, y) in enumerate(np.floor(points / c).astype(np.int64).tolist()):
+            cells.setdefault((x, y), []).append(k)
+        clusters, seen = [], set()
+        for cell in sorted(cells):
+            if cell in seen:
+                continue
+            members, todo = [], [cell]
+            seen.add(cell)
+            while todo:
+                x, y = todo.pop()
+                members.extend(cells[(x, y)])
+                for dx in (-1, 0, 1):
+                    for dy in (-1, 0, 1):
+                        other = (x + dx, y + dy)
+                        if other in cells and other not in seen:
+                            seen.add(other)
+                            todo.append(other)
+            mine = points[sorted(members)]
+            centre = mine.mean(axis=0)
+            spread = float(np.hypot(*(mine - centre).T).max()) if len(mine) > 1 else 0.0
+            clusters.append((centre, spread + c / 2))  # (the far side is not seen)
+        return clusters
+
+    def update(self, t: float, points: np.ndarray) -> None:
+        """Fold in one scan's returns off the map's walls (world frame, (M, 2))."""
+        clusters = self._clusters(np.asarray(points, dtype=float).reshape(-1, 2))
+        before, tracks = self.tracks, []
+        used: set[int] = set()
+        for centre, radius in clusters:
+            best, best_d = None, np.inf
+            for k, track in enumerate(before):
+                if k in used:
+                    continue
+                d = float(np.hypot(*(centre - track["centre"])))
+                gate = GATE_SPEED_MPS * (t - track["t"]) + self.world.cell_size_m
+                if d <= gate and d < best_d:
+                    best, best_d = k, d
+            velocity = np.zeros(2)
+            if best is not None:
+                used.add(best)
+                old = before[best]
+                dt = t - old["t"]
+                raw = (centre - old["centre"]) / dt if dt > 0 else np.zeros(2)
+                velocity = raw if old["scans"] == 1 else 0.5 * old["velocity"] + 0.5 * raw
+            scans = 1 if best is None else before[best]["scans"] + 1
+            tracks.append({"centre": centre, "velocity": velocity, "radius": radius, "t": t, "scans": scans})
+        self.tracks = tracks
+
+    def predicted(self) -> np.ndarray:
+        """[y, x]: the cells the moving clusters sweep within the horizon (their own cells are the
+        belief's), each inflated by its radius and the robot's clearance."""
+        mask = np.zeros(self.world.obstacles.shape, dtype=bool)
+        step = self.world.cell_size_m / 2
+        for track in self.tracks:
+            speed = float(np.hypot(*track["velocity"]))
+            if speed < MOVING_SPEED_MPS:
+                continue
+            reach = track["radius"] + self.clearance_m
+            n = max(1, math.ceil(speed * self.horizon_s / step))
+            for k in range(n + 1):
+                x, y = track["centre"] + track["velocity"] * (self.horizon_s * k / n)
+                mask |= np.hypot(self._centres_x - x, self._centres_y - y) < reach
+        return mask
 
 
 def _deviation_m(world: World, new_m: np.ndarray, old_m: np.ndarray) -> float:
@@ -155,6 +248,9 @@ class Sensing:
         self.world, self.sim_config, self.planner = world, sim_config, planner
         self.lidar_config = config.lidar_config(sim_config.robot)
         self.belief = Belief(world, clearance_m=sim_config.clearance_needed_m)
+        self.tracker = (
+            Tracker(world, sim_config.clearance_needed_m, config.predict_s) if config.predict_s > 0 else None
+        )
         self.lidar: Lidar | None = None
         self.scan_times: list[float] = []
         self.scan_ranges: list[np.ndarray] = []
@@ -169,6 +265,9 @@ class Sensing:
         self._last_replan_s = -math.inf
         self._stopped_since: float | None = None
         self._held = False
+        self._yielding = False
+        self._clear_since: float | None = None
+        self.yields: list[dict] = []  # waits for a walker to cross the way ahead (predict_s)
         self._blocked_before = False
 
     def attach(self, env) -> None:
@@ -200,6 +299,11 @@ class Sensing:
             self._safety(follower, state, points, scan.directions()[hit], t)
         snapshot = self.belief.snapshot()
         blocked = snapshot.blocked
+        predicted = None
+        if self.tracker is not None:
+            beyond = WALL_PROBE_M + 4 * self.lidar_config.noise_sd_m
+            self.tracker.update(t, points[wall_distance_m(self.world, points) > beyond])
+            predicted = self.tracker.predicted()
         here = _cell(self.world, state.x_m, state.y_m)
         ahead = [
             cell
@@ -207,6 +311,14 @@ class Sensing:
             if cell != here
         ]
         closed = next((cell for cell in ahead if blocked[cell[1], cell[0]]), None)
+        # A walker about to cross the way ahead (its sweep there, the way itself still open):
+        # the robot yields, waiting where it is, unless it already stands in the sweep.
+        crossing = None
+        if predicted is not None and closed is None and not predicted[here[1], here[0]]:
+            crossing = next((cell for cell in ahead if predicted[cell[1], cell[0]]), None)
+        self._yield(env, follower, crossing is not None and self.config.replan == "replan", t, crossing)
+        if predicted is not None:
+            blocked = blocked | predicted  # a replan keeps out of the sweeps too
         if closed is None:
             self._blocked_before = False
             self._hold(follower, False, t)
@@ -217,7 +329,7 @@ class Sensing:
         # (A nanosecond of slack: the times are k / 30 s and the interval a decimal, Lidar.due's rule.)
         if self.config.replan != "replan" or t - self._last_replan_s < self.config.replan_interval_s - 1e-9:
             return
-        replanned = self._replan(env, snapshot, state, here, closed, t)
+        replanned = self._replan(env, snapshot, blocked, state, here, closed, t)
         # No way round (yet): wait where it is rather than drive into what it sees, and try
         # again at the next scan the interval allows.
         self._hold(follower, not replanned, t)
@@ -246,6 +358,25 @@ class Sensing:
             self.stops[-1]["until_s"] = t
         self._set_speed(follower)
 
+    def _yield(self, env, follower, wait: bool, t: float, cell) -> None:
+        # A yield ends once the way ahead has been clear of every sweep for YIELD_CLEAR_S: one
+        # scan's track lost (a cluster split or merged, its velocity unknown again) is no all-clear.
+        if wait:
+            self._clear_since = None
+        elif self._yielding:
+            if self._clear_since is None:
+                self._clear_since = t
+            if t - self._clear_since < YIELD_CLEAR_S - 1e-9:
+                wait = True
+        if wait and not self._yielding:
+            self.yields.append({"t_s": t, "until_s": None, "cell": list(cell)})
+        elif not wait and self._yielding:
+            self.yields[-1]["until_s"] = t
+        self._yielding = wait
+        if wait:
+            env.hold_progress()  # waiting for a walker is not being stuck (the time limit still holds)
+        self._set_speed(follower)
+
     def _hold(self, follower, hold: bool, t: float) -> None:
         if hold and not self._held:
             self.holds.append({"t_s": t, "until_s": None})
@@ -255,12 +386,13 @@ class Sensing:
         self._set_speed(follower)
 
     def _set_speed(self, follower) -> None:
-        follower.speed_scale = 0.0 if (self._held or self._stopped_since is not None) else 1.0
+        stopped = self._held or self._yielding or self._stopped_since is not None
+        follower.speed_scale = 0.0 if stopped else 1.0
 
-    def _replan(self, env, snapshot, state, here, closed, t: float) -> bool:
-        """Plan from the robot's cell on the belief; whether it gave the robot a new path."""
+    def _replan(self, env, snapshot, blocked, state, here, closed, t: float) -> bool:
+        """Plan from the robot's cell on the belief (``blocked``: its configuration space, with
+        the cells the moving bodies are predicted to sweep); whether it gave the robot a new path."""
         self._last_replan_s = t
-        blocked = snapshot.blocked
         goal = self.world.goal
         record = {
             "t_s": t,
@@ -276,7 +408,7 @@ class Sensing:
             outcome = "start_blocked"
         else:
             record["from_cell"] = list(start)
-            world = dataclasses.replace(snapshot.planning_world(), start=start)
+            world = dataclasses.replace(snapshot.planning_world(), obstacles=blocked, start=start)
             began = time.perf_counter()
             # From the goal itself (the one free cell beside a robot hemmed in), the way is one step.
             planned = Replanned((goal,)) if start == goal else self.planner.plan(world)
@@ -360,4 +492,5 @@ class Sensing:
             "replanned": outcomes.count("replanned"),
             "stops": self.stops,
             "holds": self.holds,
+            "yields": self.yields,
         }

@@ -346,3 +346,46 @@ def test_a_run_without_sensing_leaves_no_earlier_scans_behind(tmp_path):
     assert json.loads((out / "sim.json").read_text())["sensing"]["frame_id"] == "grid"
     assert _iqlsim(*common, "--quiet", "--allow-failure", cwd=tmp_path).returncode == 0
     assert not (out / "scans.npy").exists() and not (out / "timing.json").exists()
+
+
+def test_the_tracker_follows_a_moving_cluster_and_blocks_its_sweep_not_a_standing_one():
+    from iqlsim.sim.replan import Tracker
+
+    world = resolve_world("two_walls")
+    arc = np.column_stack([np.cos(np.linspace(2, 4, 9)), np.sin(np.linspace(2, 4, 9))]) * 0.25
+    walker, standing = Tracker(world, 0.2, 2.0), Tracker(world, 0.2, 2.0)
+    for k in range(5):  # 0.5 m/s along +y, a scan every 0.2 s
+        t = 0.2 * k
+        walker.update(t, arc + [2.0, 1.0 + 0.5 * t])
+        standing.update(t, arc + [2.0, 1.0])
+    (track,) = walker.tracks
+    assert track["velocity"] == pytest.approx([0.0, 0.5], abs=0.02)
+    swept = walker.predicted()
+    ahead, behind = world.cell_centre_m(3, 5), world.cell_centre_m(3, 0)
+    c = world.cell_size_m
+    assert swept[int(ahead[1] / c), int(ahead[0] / c)] and not swept[int(behind[1] / c), int(behind[0] / c)]
+    assert not standing.predicted().any()
+
+
+@pytest.mark.parametrize("algo", ["shortest", "cql", "iql"])
+def test_a_person_walking_across_the_way_is_waited_for_with_prediction(algo):
+    """two_walls_passerby: the person walks across the way round the walls without stopping.
+    Replanning on the belief alone, shortest and CQL still meet them (the way is open until the
+    person is in it); with --predict-s 2 the robot tracks the person, yields until they have
+    passed and reaches the goal without a collision."""
+    world = resolve_world("two_walls_passerby")
+    planner, cells = _first_plan("two_walls_passerby", algo)
+    waypoints = np.array([world.cell_centre_m(x, y) for x, y in cells])
+
+    def drive(predict_s: float):
+        fresh = online_planner(algo, 0, PlannerConfig(), ReplanConfig().replan_episodes)
+        assert fresh.plan(robot_world(world, BURGER)).cells == cells
+        sensing = Sensing(world, BURGER, ReplanConfig(replan="replan", predict_s=predict_s), fresh)
+        return simulate(world, waypoints, BURGER, sensing=sensing).result.to_dict(), sensing.document()
+
+    result, document = drive(2.0)
+    assert result["reached_goal"] and result["collisions_moving"] == 0 and result["collisions"] == 0
+    if algo != "iql":  # IQL's route meets the person neither way
+        assert document["yields"]
+        blind, _ = drive(0.0)
+        assert blind["collisions_moving"] == 1

@@ -37,6 +37,7 @@ DYNAMIC_BUNDLED = (
     "mixed_obstacles_walkers",
     "two_walls_crossing",
     "two_walls_door",
+    "two_walls_passerby",
     "two_walls_person",
 )
 TWO_WALLS = (ROOT / "worlds" / "two_walls.yaml").read_text()

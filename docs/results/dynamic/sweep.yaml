@@ -4,7 +4,8 @@
 # each); CQL and IQL (3 seeds) and the exact references plan on the static map, and every plan is
 # driven by a TurtleBot3 Burger that senses with its LDS-01 and replans. Made with
 #   iqlsim sweep docs/results/dynamic/sweep.yaml --out docs/results/dynamic
-# and its contrast, the same scenarios driven blind (docs/results/dynamic_blind/sweep.yaml).
+# and its contrasts: the same scenarios driven blind (docs/results/dynamic_blind/sweep.yaml), and
+# with the walkers' sweeps predicted (docs/results/dynamic_predict/sweep.yaml).
 name: dynamic-50
 description: 50 seeded walker scenarios on the paper worlds and MovingAI's arena, the Burger replanning with its LiDAR
 maps:

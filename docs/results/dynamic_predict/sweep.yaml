@@ -1,0 +1,25 @@
+# yaml-language-server: $schema=../../schema/sweep.schema.json
+# The dynamic-scenario sweep (docs/replanning.md): 50 seeded scenarios of random walkers, 20 on each
+# paper world and 10 on MovingAI's arena (5 of the committed arena-50 problems, 2 walker seeds
+# each); CQL and IQL (3 seeds) and the exact references plan on the static map, and every plan is
+# driven by a TurtleBot3 Burger that senses with its LDS-01 and replans. Made with
+#   iqlsim sweep docs/results/dynamic_predict/sweep.yaml --out docs/results/dynamic_predict
+# The same scenarios as docs/results/dynamic, with the walkers tracked and their sweeps blocked (predict_s 2 s).
+name: dynamic-50-predict
+description: "50 seeded walker scenarios on the paper worlds and MovingAI's arena, the Burger replanning with its LiDAR and predicting the walkers' sweeps (--predict-s 2)"
+maps:
+  - world: two_walls
+    walkers: {count: 3, speed: 0.5, seeds: 20}
+  - world: mixed_obstacles
+    walkers: {count: 3, speed: 0.5, seeds: 20}
+  - movingai: ../../../tests/fixtures/maps/movingai/arena.map
+    scen: ../arena/arena-50.scen
+    problems: 0-4
+    walkers: {count: 6, speed: 0.5, seeds: 2}
+planners: [cql, iql]
+states: [cell]
+protocols: [anneal]
+seeds: 3
+simulate: true
+robots: [burger]
+replan: {replan: replan, predict_s: 2.0}
