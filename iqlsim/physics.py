@@ -230,7 +230,7 @@ def _sensing_for(world: World, run: dict, config: SimConfig, replan: dict, plann
 
 def sensing_summary(sensing) -> dict:
     """What a run's physics dict keeps of its sensing (no wall times: a record is the same on every
-    machine): how many scans, triggers, replans by outcome, stops and holds."""
+    machine): how many scans, triggers, replans by outcome, stops, holds and yields."""
     document = sensing.document()
     outcomes: dict[str, int] = {}
     for record in document["replans"]:
@@ -243,6 +243,7 @@ def sensing_summary(sensing) -> dict:
         "replan_outcomes": dict(sorted(outcomes.items())),
         "stops": len(document["stops"]),
         "holds": len(document["holds"]),
+        "yields": len(document["yields"]),
     }
 
 

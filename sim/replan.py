@@ -14,9 +14,14 @@ since sim/ does not import the planner):
 * an exact reference (``shortest``, ``optimal``) is solved again on the belief: the classical
   baseline, a fresh search every time;
 * a learner (CQL, SARSA, NNQL, IQL and the ablations) trains on the belief from its current
-  Q-table (the warm start a tabular learner has), at most ``replan_episodes`` episodes, with
-  its own stop rule, its seed and its protocol; the first plan is its ordinary training, the
-  same as ``iqlsim plan`` makes.
+  Q-table (the warm start a tabular learner has), at most ``replan_episodes`` episodes at a
+  constant ``replan_epsilon``, with its own stop rule and seed; the first plan is its ordinary
+  training, the same as ``iqlsim plan`` makes.
+
+With ``predict_s`` above 0, a :class:`Tracker` follows the returns off the map's walls from scan
+to scan and blocks the cells a moving cluster sweeps within that time: they trigger and bound a
+replan too, and a sweep across a way that is still open makes the robot *yield* (wait) until it
+has passed.
 
 When a replan gives no path (or the robot's cell and its neighbours, or the goal, are blocked),
 the robot *holds* where it is (recorded) rather than drive on into what it sees, and tries again

@@ -55,7 +55,7 @@ class ReplanConfig:
         Bound(0.0, 1.0, "a probability; the first plan's schedule would start again at 1 and wipe the table"),
     )
     predict_s: float = _opt(
-        0.0,
+        2.0,
         "block the cells a moving body seen by the LiDAR will sweep within this many seconds "
         "(its velocity tracked between scans; 0: the belief alone, no prediction)",
         Bound(0.0, 30.0, "a few seconds: walkers turn; 30 s of a straight line is a guess"),
