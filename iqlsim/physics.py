@@ -315,6 +315,13 @@ def simulate_runs(
             unique[key] = len(distinct)
             distinct.append(task)
         slots.append(unique[key])
+    return _drive_distinct(_simulate_one, distinct, slots, jobs, progress)
+
+
+def _drive_distinct(drive, distinct: list, slots: list[int], jobs: int, progress) -> list[dict]:
+    """``drive`` each of the ``distinct`` tasks once (in ``jobs`` worker processes), telling
+    ``progress(done, total)`` as each is done, and give each run (``slots``: its task's index)
+    a copy of its task's physics dict."""
     finished = 0
 
     def one_done(*_) -> None:
@@ -326,14 +333,12 @@ def simulate_runs(
     if jobs <= 1 or len(distinct) <= 1:
         driven = []
         for task in distinct:
-            driven.append(_simulate_one(task))
+            driven.append(drive(task))
             one_done()
     else:
         # iqlsim.core.workers: the workers end with the command, and a run whose worker died is
         # driven again alone; one that kills its worker every time is recorded as lost.
-        driven = map_in_workers(
-            _simulate_one, distinct, jobs, on_result=one_done, on_lost=lambda _: _no_path(LOST)
-        )
+        driven = map_in_workers(drive, distinct, jobs, on_result=one_done, on_lost=lambda _: _no_path(LOST))
     return [copy.deepcopy(driven[slot]) for slot in slots]
 
 
@@ -359,24 +364,7 @@ def _simulate_runs_sensing(tasks, runs, replan: dict, jobs: int, progress) -> li
             about = {k: run.get(k) for k in ("algo", "seed", "waypoints", "config", "budget")}
             distinct.append((world, about, config, replan))
         slots.append(unique[key])
-    finished = 0
-
-    def one_done(*_) -> None:
-        nonlocal finished
-        finished += 1
-        if progress is not None:
-            progress(finished, len(distinct))
-
-    if jobs <= 1 or len(distinct) <= 1:
-        driven = []
-        for task in distinct:
-            driven.append(_simulate_sensing(task))
-            one_done()
-    else:
-        driven = map_in_workers(
-            _simulate_sensing, distinct, jobs, on_result=one_done, on_lost=lambda _: _no_path(LOST)
-        )
-    return [copy.deepcopy(driven[slot]) for slot in slots]
+    return _drive_distinct(_simulate_sensing, distinct, slots, jobs, progress)
 
 
 def _simulate_sensing(task) -> dict:

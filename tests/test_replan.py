@@ -192,21 +192,18 @@ def test_a_run_without_replan_writes_nothing_new(tmp_path):
     assert not (out / "scans.npy").exists() and not (out / "timing.json").exists()
 
 
-def test_a_bad_replan_option_on_the_command_line_is_one_line_and_exit_2(tmp_path):
-    done = _iqlsim(
-        "run",
-        "--world",
-        "two_walls",
-        "--algo",
-        "shortest",
-        "--out",
-        str(tmp_path / "x"),
-        "--safety",
-        "stop",
-        cwd=tmp_path,
-    )
+@pytest.mark.parametrize(
+    "option, says",
+    [
+        (["--safety", "stop"], "--safety stop needs the LiDAR"),
+        (["--lookahead-m", "3"], "--lookahead-m is an option of sensing"),  # (without a sensor)
+    ],
+)
+def test_a_bad_replan_option_on_the_command_line_is_one_line_and_exit_2(tmp_path, option, says):
+    command = ["run", "--world", "two_walls", "--algo", "shortest", "--out", str(tmp_path / "x")]
+    done = _iqlsim(*command, *option, cwd=tmp_path)
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
-    assert "--safety stop needs the LiDAR" in done.stderr and not (tmp_path / "x").exists()
+    assert says in done.stderr and not (tmp_path / "x").exists()
 
 
 def test_compare_simulate_replans_and_reports_the_moving_figures(tmp_path):
@@ -309,23 +306,6 @@ def test_a_short_lookahead_still_looks_at_the_next_cell():
     world = resolve_world("two_walls")
     ahead = [world.cell_centre_m(5, 5)]
     assert cells_ahead(world, *world.cell_centre_m(4, 5), ahead, lookahead_m=0.05) == [(5, 5)]
-
-
-def test_sensing_options_without_a_sensor_are_refused_in_one_line(tmp_path):
-    done = _iqlsim(
-        "run",
-        "--world",
-        "two_walls",
-        "--algo",
-        "shortest",
-        "--out",
-        str(tmp_path / "x"),
-        "--lookahead-m",
-        "3",
-        cwd=tmp_path,
-    )
-    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
-    assert "--lookahead-m is an option of sensing" in done.stderr and not (tmp_path / "x").exists()
 
 
 def test_a_run_without_sensing_leaves_no_earlier_scans_behind(tmp_path):
