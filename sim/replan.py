@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from iqlsim.sim.controller import suffix_lengths_m
 from iqlsim.sim.lidar import Lidar
 from iqlsim.sim.replan_config import REPLAN_MODES, SAFETY_MODES, ReplanConfig, ReplanError
 from iqlsim.worlds import World
@@ -224,17 +225,13 @@ class Tracker:
         return mask
 
 
-def _deviation_m(world: World, new_m: np.ndarray, old_m: np.ndarray) -> float:
+def _deviation_m(new_m: np.ndarray, old_m: np.ndarray) -> float:
     """How far the path moved: the farthest a point of the new path lies from the old path's
     waypoints still ahead (metres; 0 when the new path keeps to the old one)."""
     if len(old_m) == 0 or len(new_m) == 0:
         return 0.0
     distances = np.hypot(new_m[:, None, 0] - old_m[None, :, 0], new_m[:, None, 1] - old_m[None, :, 1])
     return float(distances.min(axis=1).max())
-
-
-def _length_m(points: np.ndarray) -> float:
-    return float(np.sum(np.hypot(*np.diff(points, axis=0).T))) if len(points) > 1 else 0.0
 
 
 class Sensing:
@@ -252,6 +249,8 @@ class Sensing:
             raise ReplanError("--replan replan needs a planner (the run's --algo)")
         self.world, self.sim_config, self.planner = world, sim_config, planner
         self.lidar_config = config.lidar_config(sim_config.robot)
+        #: A return within this of the given map's walls is that wall (WALL_PROBE_M).
+        self._wall_gap_m = WALL_PROBE_M + 4 * self.lidar_config.noise_sd_m
         self.belief = Belief(world, clearance_m=sim_config.clearance_needed_m)
         self.tracker = (
             Tracker(world, sim_config.clearance_needed_m, config.predict_s) if config.predict_s > 0 else None
@@ -306,8 +305,7 @@ class Sensing:
         blocked = snapshot.blocked
         predicted = None
         if self.tracker is not None:
-            beyond = WALL_PROBE_M + 4 * self.lidar_config.noise_sd_m
-            self.tracker.update(t, points[wall_distance_m(self.world, points) > beyond])
+            self.tracker.update(t, points[wall_distance_m(self.world, points) > self._wall_gap_m])
             predicted = self.tracker.predicted()
         here = _cell(self.world, state.x_m, state.y_m)
         ahead = [
@@ -353,8 +351,7 @@ class Sensing:
             if close.any():
                 # A return within reach of a wall of the given map (its obstacle cells, the
                 # border) is that wall; only one farther from every wall is something new.
-                beyond = WALL_PROBE_M + 4 * self.lidar_config.noise_sd_m
-                near = bool((wall_distance_m(self.world, points[close]) > beyond).any())
+                near = bool((wall_distance_m(self.world, points[close]) > self._wall_gap_m).any())
         if near and self._stopped_since is None:
             self._stopped_since = t
             self.stops.append({"t_s": t, "x_m": state.x_m, "y_m": state.y_m, "until_s": None})
@@ -429,8 +426,10 @@ class Sensing:
                 # From where the robot is: the start cell's centre is behind it or beside it
                 # (and from the goal, the goal's centre is all there is to drive to).
                 new = np.vstack([here_m, centres[1:] if start == here and start != goal else centres])
-                record["moved_m"] = _deviation_m(self.world, new[1:], old)
-                record["length_change_m"] = _length_m(new) - _length_m(np.vstack([here_m, old]))
+                record["moved_m"] = _deviation_m(new[1:], old)
+                record["length_change_m"] = float(
+                    suffix_lengths_m(new)[0] - suffix_lengths_m(np.vstack([here_m, old]))[0]
+                )
                 record["cells"] = [list(cell) for cell in cells]
                 env.replace_path(new)
                 self.paths.append(new)
